@@ -1,0 +1,29 @@
+# `make run`: set up .venv and run the paper reproduction. `make test`: set up and run the checks.
+VENV   := .venv
+PY     := $(VENV)/bin/python
+STAMP  := $(VENV)/.installed-stamp
+OUT    ?= runs/reproduce
+
+.PHONY: run test lint bench clean
+
+$(STAMP): pyproject.toml constraints.txt
+	test -x $(PY) || python3 -m venv $(VENV)
+	$(PY) -m pip install -q --upgrade pip
+	$(PY) -m pip install -q -c constraints.txt -e ".[dev,bench,mujoco]"
+	touch $(STAMP)
+
+run: $(STAMP)
+	$(VENV)/bin/ihrl reproduce --out $(OUT)
+
+test: $(STAMP) lint
+	$(PY) -m pytest -q
+
+lint: $(STAMP)
+	$(VENV)/bin/ruff check .
+	$(VENV)/bin/ruff format --check .
+
+bench: $(STAMP)
+	$(VENV)/bin/ihrl bench grid --out runs/bench
+
+clean:
+	rm -rf $(VENV) runs

@@ -1,0 +1,81 @@
+"""The multi-goal interface every world here honours (grid, point-mass, hand).
+
+It is gymnasium-robotics' GoalEnv convention, so HER and other goal-RL tools work unchanged:
+a Dict observation ``observation / achieved_goal / desired_goal``, a batched
+``compute_reward(achieved_goal, desired_goal, info)`` and ``info["is_success"]``. On top of it:
+a finite, named goal list, a train / held-out split of it, and the goal chosen at reset with
+``options={"goal": g}`` or changed at any time with :meth:`MultiGoalEnv.set_goal`.
+"""
+
+from __future__ import annotations
+
+from abc import abstractmethod
+from typing import Any, Generic, TypeVar
+
+import gymnasium as gym
+import numpy as np
+
+GoalT = TypeVar("GoalT")
+
+
+class MultiGoalEnv(gym.Env, Generic[GoalT]):
+    """Base class: subclasses provide the goal list, goal checks and the success test.
+
+    The sparse reward is 1 on the step that reaches the goal and 0 otherwise; reaching the goal
+    terminates the episode (soft termination, gamma_g(s_g) = 0).
+    """
+
+    goals: list[GoalT]
+    train_goals: list[GoalT]
+    goal: GoalT
+
+    @abstractmethod
+    def check_goal(self, goal: Any) -> GoalT:
+        """Canonical form of ``goal``, or a one-line ``ValueError`` naming the problem."""
+
+    @abstractmethod
+    def is_success(self, achieved_goal: np.ndarray, desired_goal: np.ndarray) -> np.ndarray:
+        """Batched success test over the leading axes of the goal arrays."""
+
+    @abstractmethod
+    def _on_goal_changed(self) -> None:
+        """Refresh whatever the observation caches about the goal."""
+
+    @property
+    def heldout_goals(self) -> list[GoalT]:
+        """Every goal of the world that is not a training goal."""
+        train = {self._key(g) for g in self.train_goals}
+        return [g for g in self.goals if self._key(g) not in train]
+
+    def set_train_goals(self, goals: list[Any]) -> None:
+        checked = [self.check_goal(g) for g in goals]
+        if not checked:
+            raise ValueError("the training goal list is empty; give at least one goal")
+        self.train_goals = checked
+
+    def set_goal(self, goal: Any) -> None:
+        """Change the goal now (also mid-episode); the next observation carries it."""
+        self.goal = self.check_goal(goal)
+        self._on_goal_changed()
+
+    def _choose_goal(self, options: dict | None) -> None:
+        """Goal from ``options["goal"]``, else one training goal drawn by the seeded RNG."""
+        if options and options.get("goal") is not None:
+            self.set_goal(options["goal"])
+        else:
+            i = int(self.np_random.integers(len(self.train_goals)))
+            self.set_goal(self.train_goals[i])
+
+    def compute_reward(self, achieved_goal, desired_goal, info) -> np.ndarray | float:
+        success = self.is_success(np.asarray(achieved_goal), np.asarray(desired_goal))
+        reward = success.astype(np.float64)
+        return float(reward) if reward.ndim == 0 else reward
+
+    def compute_terminated(self, achieved_goal, desired_goal, info) -> np.ndarray | bool:
+        success = self.is_success(np.asarray(achieved_goal), np.asarray(desired_goal))
+        return bool(success) if success.ndim == 0 else success
+
+    @staticmethod
+    def _key(goal: Any) -> Any:
+        arr = np.asarray(goal)
+        return tuple(np.round(arr.reshape(-1), 9).tolist())

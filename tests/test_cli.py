@@ -1,0 +1,35 @@
+import subprocess
+import sys
+
+import pytest
+
+from experiments.cli import main
+
+
+def test_help_lists_subcommands(capsys):
+    with pytest.raises(SystemExit) as info:
+        main(["--help"])
+    assert info.value.code == 0
+    out = capsys.readouterr().out
+    for command in ("mazes", "bench"):
+        assert command in out
+
+
+def test_mazes_prints_layouts(capsys):
+    assert main(["mazes", "u_maze"]) == 0
+    assert "#S..#" in capsys.readouterr().out
+
+
+def test_unknown_layout_is_a_one_line_error_with_exit_2(capsys):
+    assert main(["mazes", "nope"]) == 2
+    err = capsys.readouterr().err.strip()
+    assert "unknown maze 'nope'" in err and "\n" not in err
+
+
+def test_console_script_runs():
+    proc = subprocess.run(
+        [sys.executable, "-m", "experiments.cli", "mazes", "bad_file.txt"],
+        capture_output=True,
+        text=True,
+    )
+    assert proc.returncode == 2 and proc.stderr.count("\n") == 1

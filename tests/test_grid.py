@@ -1,0 +1,85 @@
+import gymnasium as gym
+import numpy as np
+import pytest
+from gymnasium.utils.env_checker import check_env
+
+import envs
+from envs.grid import BatchedGridMaze, GridMaze
+from envs.maze import MazeError
+
+UP, DOWN, LEFT, RIGHT = range(4)
+
+
+@pytest.mark.parametrize("env_id", list(envs.ENV_IDS))
+def test_every_registered_id_makes_with_no_argument(env_id):
+    env = gym.make(env_id)
+    obs, _info = env.reset(seed=0)
+    assert set(obs) == {"observation", "achieved_goal", "desired_goal"}
+    env.step(env.action_space.sample())
+
+
+@pytest.mark.parametrize("obs_mode", ["index", "coords", "onehot"])
+def test_check_env(obs_mode):
+    check_env(gym.make("ihrl/GridMaze-v0", maze="four_rooms", obs_mode=obs_mode).unwrapped)
+
+
+def test_walls_block_and_goal_terminates_with_success():
+    env = GridMaze("u_maze")
+    env.reset(seed=0, options={"goal": (1, 3)})
+    assert env.cell == (1, 1)
+    env.step(UP)
+    assert env.cell == (1, 1)  # wall above
+    env.step(DOWN)
+    assert env.cell == (1, 1)  # wall below
+    _, r, term, trunc, info = env.step(RIGHT)
+    assert (r, term, info["is_success"]) == (0.0, False, False)
+    _, r, term, trunc, info = env.step(RIGHT)
+    assert (r, term, trunc, info["is_success"]) == (1.0, True, False, True)
+
+
+def test_goal_from_options_and_changeable_mid_episode():
+    env = GridMaze("open", obs_mode="coords")
+    obs, _ = env.reset(seed=0, options={"goal": (2, 3)})
+    assert env.goal == (2, 3)
+    env.set_goal((5, 6))
+    obs, _r, term, *_ = env.step(RIGHT)  # centre (5, 5) -> (5, 6)
+    assert term and np.array_equal(obs["desired_goal"], obs["achieved_goal"])
+    with pytest.raises(MazeError, match="inside a wall"):
+        env.reset(options={"goal": (0, 0)})
+
+
+def test_goal_list_split_and_batched_compute_reward():
+    env = GridMaze("open")
+    assert len(env.goals) == 81 and len(env.train_goals) == 4
+    assert len(env.heldout_goals) == 77
+    assert not set(env.heldout_goals) & set(env.train_goals)
+    achieved = np.array([0, 3, 7])
+    desired = np.array([0, 4, 7])
+    assert env.compute_reward(achieved, desired, {}).tolist() == [1.0, 0.0, 1.0]
+
+
+def test_time_limit_truncates():
+    env = GridMaze("open", max_episode_steps=3)
+    env.reset(seed=0)
+    results = [env.step(UP)[3] for _ in range(3)]
+    assert results == [False, False, True]
+
+
+def test_single_and_batched_give_identical_trajectories():
+    spec = envs.load_maze("four_rooms")
+    rng = np.random.default_rng(1)
+    goals = [spec.free_cells[i] for i in rng.choice(spec.n_states, size=8)]
+    batched = BatchedGridMaze(spec, n=len(goals), max_episode_steps=40)
+    batched.reset(goals=np.array(goals))
+    singles = [GridMaze(spec, max_episode_steps=40) for _ in goals]
+    for env, goal in zip(singles, goals, strict=True):
+        env.reset(seed=0, options={"goal": goal})
+    for _ in range(200):
+        actions = rng.integers(4, size=len(goals))
+        nxt, rew, term, trunc = batched.step(actions)
+        for i, env in enumerate(singles):
+            obs, r, te, tr, _ = env.step(int(actions[i]))
+            assert (obs["observation"], r, te, tr) == (nxt[i], rew[i], term[i], trunc[i])
+            if te or tr:
+                env.reset(options={"goal": goals[i]})
+            assert env.state == batched.states[i]
