@@ -1,0 +1,96 @@
+"""Figures (PNG) for people without a viewer: learning curves, code usage, code-coloured paths."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+
+from envs.maze import MazeSpec  # noqa: E402
+
+
+def code_colours(n_codes: int) -> np.ndarray:
+    """One fixed RGB colour per code (shared with the rerun annotation context)."""
+    cmap = plt.get_cmap("tab10" if n_codes <= 10 else "tab20")
+    return np.array([cmap(i % cmap.N)[:3] for i in range(n_codes)])
+
+
+def draw_maze(ax, spec: MazeSpec) -> None:
+    ax.imshow(spec.walls, cmap="Greys", vmin=0, vmax=1.4, origin="upper")
+    ax.set_xticks(range(spec.shape[1]))
+    ax.set_yticks(range(spec.shape[0]))
+    ax.tick_params(labelsize=6)
+
+
+def draw_paths(ax, spec: MazeSpec, episodes, n_codes: int, title: str) -> None:
+    """Each greedy trajectory as segments coloured by the code that produced each step."""
+    colours = code_colours(n_codes)
+    draw_maze(ax, spec)
+    cells = np.array(spec.free_cells)
+    for k, ep in enumerate(episodes):
+        path = cells[[*ep.states, *([ep.goal] if ep.success else [])]]
+        jitter = (k % 5 - 2) * 0.06  # keep overlapping paths apart
+        for t in range(len(path) - 1):
+            (r0, c0), (r1, c1) = path[t], path[t + 1]
+            ax.plot([c0 + jitter, c1 + jitter], [r0 + jitter, r1 + jitter],
+                    color=colours[ep.codes[t]], lw=2.2)
+        gr, gc = cells[ep.goal]
+        ax.plot(gc, gr, marker="*", ms=12, color="gold", mec="k")
+    sr, sc = spec.starts[0]
+    ax.plot(sc, sr, marker="o", ms=9, color="white", mec="k")
+    handles = [plt.Line2D([], [], color=colours[c], lw=3, label=f"code {c}") for c in range(n_codes)]
+    ax.legend(handles=handles, fontsize=6, loc="upper left", bbox_to_anchor=(1.0, 1.0))
+    ax.set_title(title, fontsize=9)
+
+
+def training_figures(training, summary: dict, fig_dir: Path) -> None:
+    fig_dir.mkdir(parents=True, exist_ok=True)
+    hist = training.history
+    x = [row["env_steps"] for row in hist]
+    fig, axes = plt.subplots(1, 4, figsize=(16, 3.2))
+    axes[0].plot(x, [r["win_rate"] for r in hist], label="win rate")
+    axes[0].plot(x, [r["single_code_share"] for r in hist], label="single-code share")
+    axes[0].set_ylim(-0.05, 1.05)
+    axes[0].legend(fontsize=7)
+    axes[1].plot(x, [r["median_path_ratio"] or np.nan for r in hist])
+    axes[1].axhline(1.0, color="k", lw=0.6, ls="--")
+    axes[1].set_title("median path / BFS optimum", fontsize=9)
+    for term in ("env", "posterior", "planner"):
+        axes[2].plot(x, [r[f"train_return_{term}"] for r in hist], label=term)
+    axes[2].set_title("training return per term (unweighted)", fontsize=9)
+    axes[2].legend(fontsize=7)
+    axes[3].plot(x, [r["mutual_information_nats"] for r in hist], label="I(c; xi)")
+    axes[3].axhline(np.log(training.config.codes), color="k", lw=0.6, ls="--", label="log K")
+    axes[3].plot(x, [r["posterior_accuracy"] for r in hist], label="posterior accuracy")
+    axes[3].legend(fontsize=7)
+    for ax in axes:
+        ax.set_xlabel("env steps", fontsize=8)
+    fig.tight_layout()
+    fig.savefig(fig_dir / "learning_curves.png", dpi=110)
+    plt.close(fig)
+
+    table = np.array(summary["code_goal_contingency"], dtype=float)
+    share = table / np.maximum(table.sum(axis=1, keepdims=True), 1)
+    fig, ax = plt.subplots(figsize=(1.2 + 0.5 * table.shape[1], 1.0 + 0.4 * table.shape[0]))
+    im = ax.imshow(share, cmap="viridis", vmin=0, vmax=1)
+    ax.set_xticks(range(table.shape[1]), [f"c{c}" for c in range(table.shape[1])], fontsize=7)
+    ax.set_yticks(range(table.shape[0]), [str(tuple(g)) for g in summary["train_goals"]],
+                  fontsize=7)
+    ax.set_xlabel("latent code")
+    ax.set_ylabel("goal")
+    ax.set_title("code usage per goal (share of steps)", fontsize=9)
+    fig.colorbar(im, ax=ax, fraction=0.05)
+    fig.tight_layout()
+    fig.savefig(fig_dir / "code_usage.png", dpi=110)
+    plt.close(fig)
+
+    fig, ax = plt.subplots(figsize=(6, 5))
+    draw_paths(ax, training.spec, training.greedy(), training.config.codes,
+               f"greedy paths to the training goals, {training.spec.name}")
+    fig.tight_layout()
+    fig.savefig(fig_dir / "trajectories.png", dpi=110)
+    plt.close(fig)

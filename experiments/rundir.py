@@ -1,0 +1,68 @@
+"""Run directories: resolved config, metrics (JSON / JSONL), atomic checkpoints, figures."""
+
+from __future__ import annotations
+
+import json
+import os
+import pickle
+import tempfile
+from pathlib import Path
+from typing import Any
+
+from experiments.config import ConfigError
+
+CHECKPOINT = "checkpoint.pkl"
+
+
+def atomic_write_bytes(path: Path, data: bytes) -> None:
+    """Write to a temporary sibling, then rename: an interrupted write leaves the old file."""
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.")
+    try:
+        with os.fdopen(fd, "wb") as f:
+            f.write(data)
+        os.replace(tmp, path)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
+
+
+def write_json(path: Path, data: Any) -> None:
+    atomic_write_bytes(path, (json.dumps(data, indent=2, default=_jsonable) + "\n").encode())
+
+
+def append_jsonl(path: Path, row: dict) -> None:
+    with path.open("a") as f:
+        f.write(json.dumps(row, default=_jsonable) + "\n")
+
+
+def _jsonable(value: Any) -> Any:
+    if hasattr(value, "tolist"):
+        return value.tolist()
+    raise TypeError(f"not JSON serialisable: {type(value).__name__}")
+
+
+def save_checkpoint(run_dir: Path, state: Any) -> None:
+    atomic_write_bytes(run_dir / CHECKPOINT, pickle.dumps(state, protocol=pickle.HIGHEST_PROTOCOL))
+
+
+def load_checkpoint(run_dir: Path) -> Any:
+    path = Path(run_dir) / CHECKPOINT
+    if not Path(run_dir).is_dir():
+        raise ConfigError(f"{str(run_dir)!r} is not a run directory; pass the --out of a run")
+    if not path.is_file():
+        raise ConfigError(f"no {CHECKPOINT} in {str(run_dir)!r}; the run saved no checkpoint yet")
+    with path.open("rb") as f:
+        return pickle.load(f)
+
+
+def prepare_out_dir(out: Path) -> Path:
+    """Create ``out`` (and fail with a one-line error if it cannot be written)."""
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+        probe = out / ".write-test"
+        probe.write_text("")
+        probe.unlink()
+    except OSError as exc:
+        raise ConfigError(f"cannot write to {str(out)!r}: {exc.strerror}") from None
+    return out
