@@ -48,6 +48,7 @@ class TabularHierarchy:
     ) -> None:
         self.master_q = np.full((copies, n_states, n_goals, n_codes), master_init)
         self.worker_q = np.full((copies, n_states, n_codes, n_actions), worker_init)
+        self.worker_visits = np.zeros((copies, n_states, n_codes), dtype=np.int64)
         self.seen_next = np.full((n_states, n_actions), -1, dtype=np.int64)
 
     @property
@@ -59,17 +60,24 @@ class TabularHierarchy:
         clone = TabularHierarchy.__new__(TabularHierarchy)
         clone.master_q = np.repeat(self.master_q[:1], copies, axis=0)
         clone.worker_q = np.repeat(self.worker_q[:1], copies, axis=0)
+        clone.worker_visits = np.repeat(self.worker_visits[:1], copies, axis=0)
         clone.seen_next = self.seen_next.copy()
         return clone
 
     def state_dict(self) -> dict:
-        return {"master_q": self.master_q, "worker_q": self.worker_q, "seen_next": self.seen_next}
+        return {
+            "master_q": self.master_q,
+            "worker_q": self.worker_q,
+            "worker_visits": self.worker_visits,
+            "seen_next": self.seen_next,
+        }
 
     @classmethod
     def from_state_dict(cls, state: dict) -> TabularHierarchy:
         agent = cls.__new__(cls)
         agent.master_q = np.array(state["master_q"])
         agent.worker_q = np.array(state["worker_q"])
+        agent.worker_visits = np.array(state["worker_visits"])
         agent.seen_next = np.array(state["seen_next"])
         return agent
 
@@ -156,14 +164,20 @@ class HierarchyRunner:
         learn_worker: bool = True,
         learn_master: bool = True,
         resample_goals: bool = True,
+        active: np.ndarray | None = None,
     ) -> np.ndarray:
-        """Advance every env by one step; returns the mask of envs whose episode ended."""
+        """Advance every env by one step; returns the mask of envs whose episode ended.
+
+        Envs outside ``active`` still move but neither learn nor report episodes (the
+        generalisation protocol uses this to give every goal exactly one episode per round).
+        """
         agent, p, env = self.agent, self.params, self.env
         states, goals, cp = env.states.copy(), env.goals.copy(), self.copy
         first = self.t == 0
         boundary = first | ((self.t % p.reselect_every == 0) if p.code_mode == "reselect" else first)
-        if learn_master and (boundary & ~first).any():
-            self._close_segments(boundary & ~first, states, terminal=np.zeros_like(first))
+        live = np.ones(env.n, dtype=bool) if active is None else active
+        if learn_master and (boundary & ~first & live).any():
+            self._close_segments(boundary & ~first & live, states, np.zeros_like(first))
         previous = self.codes.copy()
         if boundary.any():
             idx = np.flatnonzero(boundary)
@@ -183,10 +197,13 @@ class HierarchyRunner:
         reward = terms.total
 
         if learn_worker:
-            boot = agent.worker_q[cp, nxt, codes].max(axis=1) * (1.0 - terminated)
-            target = reward + p.gamma * boot
-            q_sa = agent.worker_q[cp, states, codes, actions]
-            agent.worker_q[cp, states, codes, actions] = q_sa + p.worker_lr * (target - q_sa)
+            i = np.flatnonzero(live)
+            ci, si, ki, ai, ni = cp[i], states[i], codes[i], actions[i], nxt[i]
+            boot = agent.worker_q[ci, ni, ki].max(axis=1) * (1.0 - terminated[i])
+            target = reward[i] + p.gamma * boot
+            q_sa = agent.worker_q[ci, si, ki, ai]
+            agent.worker_q[ci, si, ki, ai] = q_sa + p.worker_lr * (target - q_sa)
+            agent.worker_visits[ci, si, ki] += 1
 
         self.seg_return += p.gamma**self.seg_len * terms.master
         self.seg_len += 1
@@ -199,8 +216,8 @@ class HierarchyRunner:
         done = terminated | truncated
         if done.any():
             if learn_master:
-                self._close_segments(done, nxt, terminal=terminated)
-            self._finish_episodes(np.flatnonzero(done), goals, terminated, resample_goals)
+                self._close_segments(done & live, nxt, terminal=terminated)
+            self._finish_episodes(np.flatnonzero(done), goals, terminated, resample_goals, live)
         self._vector_steps += 1
         if learn_master and self._vector_steps % p.master_update_every == 0:
             self.update_master()
@@ -243,8 +260,8 @@ class HierarchyRunner:
             q[cp, s0, g, c] += p.master_lr * (target - q[cp, s0, g, c])
         self._segments.clear()
 
-    def _finish_episodes(self, idx, goals, terminated, resample_goals) -> None:
-        for i in idx:
+    def _finish_episodes(self, idx, goals, terminated, resample_goals, live) -> None:
+        for i in idx[live[idx]]:
             rec = EpisodeRecord(
                 env=int(i),
                 goal=int(goals[i]),
@@ -257,8 +274,9 @@ class HierarchyRunner:
                 rec.states = [s for s, _, _ in trace]
                 rec.actions = [a for _, a, _ in trace]
                 rec.codes = [c for _, _, c in trace]
-                self._traces[i] = []
             self.episodes.append(rec)
+        for i in idx:
+            self._traces[i] = []
         if resample_goals and len(self.goal_pool) != self.env.n:
             self.env.goals[idx] = self._draw_goals(len(idx))
         self.t[idx] = 0

@@ -45,6 +45,10 @@ def build_parser() -> argparse.ArgumentParser:
     bench.add_argument("--maze", default="four_rooms")
     bench.add_argument("--out", default="runs/bench")
     bench.set_defaults(func=cmd_bench)
+
+    from experiments import commands
+
+    commands.add_commands(sub)
     return parser
 
 

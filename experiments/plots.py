@@ -94,3 +94,60 @@ def training_figures(training, summary: dict, fig_dir: Path) -> None:
     fig.tight_layout()
     fig.savefig(fig_dir / "trajectories.png", dpi=110)
     plt.close(fig)
+
+
+METHOD_COLOURS = {"ihrl": "tab:blue", "ihrl_uvfa": "tab:green", "mlsh_warmup": "tab:orange",
+                  "scratch": "tab:red"}
+
+
+def generalization_figures(spec: MazeSpec, result: dict, fig_dir: Path) -> None:
+    """The paper's figure 6 panels with every method overlaid, and per-cell heatmaps."""
+    fig_dir.mkdir(parents=True, exist_ok=True)
+    methods = list(result["methods"])
+    budget = next(iter(result["methods"].values()))["budget"]
+    fig, axes = plt.subplots(1, 4, figsize=(17, 3.4))
+    for m in methods:
+        rows = [g for g in result["per_goal"] if g["method"] == m]
+        solve = [g["episodes_to_solve"] if g["episodes_to_solve"] is not None else budget + 1
+                 for g in rows]
+        colour = METHOD_COLOURS.get(m)
+        axes[0].plot(range(len(rows)), solve, ".", color=colour, label=m, ms=4)
+        axes[1].bar(m, np.mean([g["final_win_rate"] for g in rows]), color=colour)
+        curves = result["curves"][m]
+        axes[2].plot(curves["win_rate"], color=colour, label=m)
+        axes[3].plot([np.nan if v is None else v for v in curves["median_path_ratio"]],
+                     color=colour, label=m)
+    axes[0].axhline(budget + 1, color="k", lw=0.5, ls=":")
+    axes[0].set(xlabel="unseen goal", ylabel="episodes to solve", yscale="symlog",
+                title="updates to solve each goal (top line: not solved)")
+    axes[1].set(ylim=(0, 1.05), title="target reached after the budget")
+    axes[1].tick_params(axis="x", labelsize=7)
+    axes[2].set(xlabel="adaptation episodes", ylabel="greedy win rate", ylim=(-0.02, 1.02),
+                title="win rate", xscale="symlog")
+    axes[3].set(xlabel="adaptation episodes", ylabel="median path / BFS", title="path length",
+                xscale="symlog")
+    for ax in axes[[0, 2, 3]]:
+        ax.legend(fontsize=7)
+        ax.title.set_fontsize(9)
+    fig.tight_layout()
+    fig.savefig(fig_dir / "figure6_generalization.png", dpi=110)
+    plt.close(fig)
+
+    fig, axes = plt.subplots(1, len(methods), figsize=(4 * len(methods), 3.8), squeeze=False)
+    for ax, m in zip(axes[0], methods, strict=True):
+        grid = np.full(spec.shape, np.nan)
+        for g in result["per_goal"]:
+            if g["method"] == m:
+                e = g["episodes_to_solve"]
+                grid[tuple(g["goal"])] = budget + 1 if e is None else e
+        ax.imshow(spec.walls, cmap="Greys", vmin=0, vmax=1.4)
+        im = ax.imshow(grid, cmap="magma_r", norm=matplotlib.colors.SymLogNorm(1, vmin=0,
+                       vmax=budget + 1))
+        for r, c in result["train_goals"]:
+            ax.plot(c, r, marker="*", color="cyan", ms=10, mec="k")
+        ax.set_title(f"{m}: episodes to solve", fontsize=9)
+        ax.set_xticks([])
+        ax.set_yticks([])
+    fig.colorbar(im, ax=axes[0].tolist(), fraction=0.03)
+    fig.savefig(fig_dir / "episodes_to_solve_heatmaps.png", dpi=110)
+    plt.close(fig)

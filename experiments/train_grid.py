@@ -241,12 +241,39 @@ def run(
     return summary
 
 
+def format_summary(summary: dict, run_dir: Path) -> str:
+    keys = (
+        "train_win_rate",
+        "median_path_ratio",
+        "single_code_share",
+        "posterior_accuracy",
+        "mutual_information_nats",
+        "mutual_information_max_nats",
+        "wall_clock_s",
+    )
+    lines = [f"{k:<30}{summary[k]}" for k in keys]
+    return "\n".join([*lines, f"run directory: {run_dir}"])
+
+
 def start(config: GridConfig, out: Path) -> GridTraining:
     """Validate everything first, then create the run directory (nothing half-written)."""
     training = GridTraining(config)
     prepare_out_dir(out)
     (out / "metrics.jsonl").unlink(missing_ok=True)
     write_json(out / "config.json", to_dict(config))
+    return training
+
+
+def resume_finished(run_dir: Path) -> GridTraining:
+    """A finished run's trained state (for evaluation, generalisation, recording)."""
+    training = load_checkpoint(run_dir)
+    if not isinstance(training, GridTraining):
+        raise ConfigError(f"{str(run_dir)!r} holds no grid run checkpoint")
+    if training.iteration < training.config.steps:
+        raise ConfigError(
+            f"run {str(run_dir)!r} stopped at step {training.iteration} of "
+            f"{training.config.steps}; finish it with: ihrl train grid --resume {run_dir}"
+        )
     return training
 
 

@@ -1,0 +1,98 @@
+"""Sub-commands that train and evaluate: ``ihrl train``, ``ihrl generalize``, ``ihrl reproduce``."""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+from experiments.config import ConfigError, add_config_args, build_config
+
+CONFIG_DIR = Path(__file__).with_name("configs")
+
+
+def config_path(name: str | None) -> Path | None:
+    """A shipped config name (``open_4goals``) or a TOML file path."""
+    if name is None:
+        return None
+    shipped = CONFIG_DIR / f"{name}.toml"
+    if shipped.is_file():
+        return shipped
+    if Path(name).is_file():
+        return Path(name)
+    names = ", ".join(sorted(p.stem for p in CONFIG_DIR.glob("*.toml")))
+    raise ConfigError(f"unknown config {name!r}: not a shipped config ({names}) nor a file")
+
+
+def cmd_train_grid(args: argparse.Namespace) -> None:
+    from experiments import train_grid
+
+    if args.resume:
+        run_dir = Path(args.resume)
+        training = train_grid.resume(run_dir)
+    else:
+        config = build_config(train_grid.GridConfig, config_path(args.config), args)
+        run_dir = Path(args.out or f"runs/grid-{Path(config.maze).stem}-s{config.seed}")
+        training = train_grid.start(config, run_dir)
+    try:
+        summary = train_grid.run(training, run_dir, progress=not args.no_progress)
+    except KeyboardInterrupt:
+        raise SystemExit(f"interrupted; resume with: ihrl train grid --resume {run_dir}") from None
+    print(train_grid.format_summary(summary, run_dir))
+
+
+def train_or_load(args: argparse.Namespace, out: Path):
+    """A trained grid run: ``--run DIR`` loads one, otherwise train one into OUT/train."""
+    from experiments import train_grid
+
+    if args.run:
+        return train_grid.resume_finished(Path(args.run))
+    config = build_config(train_grid.GridConfig, config_path(args.config), args)
+    training = train_grid.start(config, out / "train")
+    train_grid.run(training, out / "train", progress=not args.no_progress)
+    return training
+
+
+def cmd_generalize_grid(args: argparse.Namespace) -> None:
+    from experiments import generalize_grid as gg
+
+    gen = build_config(gg.GeneralizeConfig, None, args)
+    out = Path(args.out or "runs/generalize-grid")
+    training = train_or_load(args, out)
+    result = gg.run_protocol(training, gen, out)
+    print(gg.format_table(result))
+    print(f"written {out / 'generalization.json'}")
+
+
+def add_commands(sub: argparse._SubParsersAction) -> None:
+    from experiments.train_grid import GridConfig
+
+    train = sub.add_parser("train", help="train the hierarchy on a world")
+    worlds = train.add_subparsers(dest="world", required=True, metavar="WORLD")
+    grid = worlds.add_parser(
+        "grid",
+        help="tabular hierarchy on a grid maze",
+        formatter_class=argparse.ArgumentDefaultsHelpFormatter,
+    )
+    grid.add_argument("--config", help="shipped config name or TOML file")
+    grid.add_argument("--out", help="run directory (default: runs/grid-MAZE-sSEED)")
+    grid.add_argument("--resume", metavar="DIR", help="continue the run in DIR from its checkpoint")
+    grid.add_argument("--no-progress", action="store_true", help="no progress bar")
+    add_config_args(grid, GridConfig)
+    grid.set_defaults(func=cmd_train_grid)
+
+    from experiments.generalize_grid import GeneralizeConfig
+
+    gen = sub.add_parser("generalize", help="adapt a trained run to unseen goals, all methods")
+    gen_worlds = gen.add_subparsers(dest="world", required=True, metavar="WORLD")
+    ggrid = gen_worlds.add_parser(
+        "grid",
+        help="the generalisation protocol on a grid maze",
+        formatter_class=argparse.ArgumentDefaultsHelpFormatter,
+    )
+    ggrid.add_argument("--run", metavar="DIR", help="a finished `ihrl train grid` run directory")
+    ggrid.add_argument("--config", help="shipped config name or TOML file (when training)")
+    ggrid.add_argument("--out", help="output directory (default: runs/generalize-grid)")
+    ggrid.add_argument("--no-progress", action="store_true", help="no progress bar")
+    add_config_args(ggrid, GeneralizeConfig)
+    add_config_args(ggrid, GridConfig)
+    ggrid.set_defaults(func=cmd_generalize_grid)

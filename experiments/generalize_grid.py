@@ -1,0 +1,210 @@
+"""``ihrl generalize grid``: how fast does a trained hierarchy solve goals it never trained on?
+
+One protocol for every method: for each free cell that is neither a training goal nor the
+start, start from the trained state (an independent copy per goal, all goals in one batch),
+evaluate greedily before any update (zero-shot), then adapt one episode per round up to the
+budget, evaluating greedily after each. Same budget, time limit, exploration and seed for all.
+During adaptation every method learns from the env reward (+ planner term for the hierarchy);
+the posterior is not retrained on the new goal, so its term is off.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from agents.tabular import HierarchyParams, HierarchyRunner, TabularHierarchy, greedy_episodes
+from envs.grid import BatchedGridMaze
+from experiments.config import ConfigError
+from experiments.rundir import prepare_out_dir, write_json
+from experiments.train_grid import GridTraining
+from uvfa.factorization import fit_uvfa, seeded_q, steps_to_go
+
+METHODS = ("ihrl", "ihrl_uvfa", "mlsh_warmup", "scratch")
+
+
+@dataclass
+class GeneralizeConfig:
+    budget: int = 100  # adaptation episodes per unseen goal
+    adapt_eps: float = 0.05  # worker exploration while adapting, every method alike
+    methods: list[str] = field(default_factory=lambda: list(METHODS))
+
+    def validate(self) -> None:
+        unknown = [m for m in self.methods if m not in METHODS]
+        if unknown:
+            raise ConfigError(f"unknown method {unknown[0]!r}; choose from {', '.join(METHODS)}")
+        if self.budget < 1:
+            raise ConfigError(f"budget must be >= 1, got {self.budget}")
+
+
+def unseen_goal_ids(training: GridTraining) -> np.ndarray:
+    spec = training.spec
+    excluded = set(training.train_goal_ids.tolist()) | {spec.index(c) for c in spec.starts}
+    start = spec.index(spec.starts[0])
+    return np.array(
+        [
+            i
+            for i in range(spec.n_states)
+            if i not in excluded and spec.distances[start, i] >= 0
+        ],
+        dtype=np.int64,
+    )
+
+
+# --------------------------------------------------------------------- UVFA
+def training_value_table(training: GridTraining) -> tuple[np.ndarray, np.ndarray]:
+    """V_g(s) of the trained hierarchy for the training goals, and where it was observed."""
+    agent, spec = training.agent, training.spec
+    goals = training.train_goal_ids
+    start = spec.index(spec.starts[0])
+    codes = agent.master_q[0, start, goals].argmax(axis=1)  # the code each goal is given
+    values = agent.worker_q[0][:, codes].max(axis=2)  # (S, G_train)
+    observed = (agent.worker_visits[0][:, codes] > 0) & (values > 0)
+    observed[goals, np.arange(len(goals))] = False  # the goal cell itself is terminal
+    return values, observed
+
+
+def fit_training_uvfa(training: GridTraining, unseen: np.ndarray):
+    spec, gamma = training.spec, training.config.gamma
+    values, observed = training_value_table(training)
+    coords = np.array(spec.free_cells, dtype=float) / max(spec.shape)
+    model = fit_uvfa(
+        steps_to_go(values, gamma), observed, training.train_goal_ids, coords, training.config.seed
+    )
+    predicted = model.predict(unseen)  # (S, U) steps to go
+    true = spec.distances[:, unseen].astype(float)
+    valid = (true > 0) & (spec.distances[:, [spec.index(spec.starts[0])]] >= 0)
+    report = {
+        "rank": model.rank,
+        "rank_heldout_mae": model.rank_errors,
+        "feature_set": model.feature_set,
+        "ridge": model.ridge,
+        "reconstruction_mae_steps": model.reconstruction_mae,
+        "leave_one_goal_out_mae_steps": model.loo_goal_mae,
+        "heldout_goal_mae_steps": float(np.abs(predicted - true)[valid].mean()),
+    }
+    return predicted, report
+
+
+# --------------------------------------------------------------------- methods
+def method_agent(method, training, unseen, predicted) -> tuple[TabularHierarchy, HierarchyParams]:
+    """The starting point of ``method``: one independent learner copy per unseen goal."""
+    n_copies, spec, config = len(unseen), training.spec, training.config
+    params = HierarchyParams(**{f.name: getattr(config, f.name) for f in dataclasses.fields(HierarchyParams)})
+    params.beta = 0.0
+    if method == "scratch":
+        params.codes, params.code_mode, params.lam = 1, "fixed", 0.0
+        return TabularHierarchy(spec.n_states, spec.n_states, 4, 1, copies=n_copies), params
+    agent = training.agent.replicate(n_copies)
+    if method == "ihrl_uvfa":
+        # One new code per unseen goal whose worker values are the UVFA prediction, and a
+        # master row that prefers it; then the hierarchy adapts as usual.
+        seeds = np.stack(
+            [
+                seeded_q(predicted[:, j], g, agent.seen_next, config.gamma)
+                for j, g in enumerate(unseen)
+            ]
+        )
+        agent.worker_q = np.concatenate([agent.worker_q, seeds[:, :, None, :]], axis=2)
+        agent.worker_visits = np.pad(agent.worker_visits, ((0, 0), (0, 0), (0, 1)))
+        v_hat = config.gamma ** (np.maximum(predicted.T, 1.0) - 1.0)  # (U, S)
+        agent.master_q = np.pad(agent.master_q, ((0, 0), (0, 0), (0, 0), (0, 1)))
+        rows = np.arange(n_copies)
+        agent.master_q[rows, :, unseen, : params.codes] = 0.0
+        agent.master_q[rows, :, unseen, params.codes] = v_hat
+        params.codes += 1
+    return agent, params
+
+
+def adapt(method: str, training: GridTraining, unseen: np.ndarray, gen: GeneralizeConfig, predicted):
+    spec, config = training.spec, training.config
+    limit = config.time_limit(spec)
+    agent, params = method_agent(method, training, unseen, predicted)
+    copies = np.arange(len(unseen))
+    env = BatchedGridMaze(spec, len(unseen), limit, seed=config.seed)
+    rng = np.random.default_rng(config.seed)
+    runner = HierarchyRunner(agent, env, params, None, rng, goal_pool=unseen, copy_of_env=copies)
+    start = spec.index(spec.starts[0])
+    optimal = spec.distances[start, unseen]
+    solved_at = np.full(len(unseen), -1)
+    win_curve, path_curve = [], []
+    for episode in range(gen.budget + 1):
+        if episode > 0:  # one adaptation episode for every goal
+            runner.reset_all()
+            active = np.ones(len(unseen), dtype=bool)
+            while active.any():
+                done = runner.step(0.0, gen.adapt_eps, learn_worker=method != "mlsh_warmup",
+                                   active=active)
+                active &= ~done
+            runner.update_master()
+        evals = greedy_episodes(agent, spec, unseen, params, None, limit, copy_of_env=copies)
+        success = np.array([ep.success for ep in evals])
+        lengths = np.array([ep.length for ep in evals])
+        solved_at[(solved_at < 0) & success] = episode
+        win_curve.append(float(success.mean()))
+        path_curve.append(float(np.median(lengths[success] / optimal[success])) if success.any() else None)
+    per_goal = [
+        {
+            "goal": list(spec.free_cells[g]),
+            "method": method,
+            "zero_shot_success": bool(solved_at[j] == 0),
+            "episodes_to_solve": int(solved_at[j]) if solved_at[j] >= 0 else None,
+            "final_win_rate": float(success[j]),
+            "path_length": int(lengths[j]) if success[j] else None,
+            "optimal_length": int(optimal[j]),
+        }
+        for j, g in enumerate(unseen)
+    ]
+    return per_goal, {"win_rate": win_curve, "median_path_ratio": path_curve}
+
+
+def summarise(per_goal: list[dict], budget: int) -> dict:
+    """Medians over unseen goals; a goal not solved in the budget counts as 'more than budget'."""
+    solve = np.array([g["episodes_to_solve"] if g["episodes_to_solve"] is not None else np.inf
+                      for g in per_goal])
+    median = float(np.median(solve))
+    ratios = [g["path_length"] / max(g["optimal_length"], 1) for g in per_goal if g["path_length"]]
+    return {
+        "zero_shot_win_rate": float(np.mean([g["zero_shot_success"] for g in per_goal])),
+        "median_episodes_to_solve": median if np.isfinite(median) else None,
+        "solved_within_budget": float(np.isfinite(solve).mean()),
+        "final_win_rate": float(np.mean([g["final_win_rate"] for g in per_goal])),
+        "median_path_ratio": float(np.median(ratios)) if ratios else None,
+        "budget": budget,
+    }
+
+
+def run_protocol(training: GridTraining, gen: GeneralizeConfig, out: Path, figures=True) -> dict:
+    unseen = unseen_goal_ids(training)
+    if len(unseen) == 0:
+        raise ConfigError("no unseen goal left: every reachable free cell is a training goal")
+    predicted, uvfa_report = fit_training_uvfa(training, unseen)
+    result = {"maze": training.spec.name, "train_goals": [list(g) for g in training.spec.goals],
+              "n_unseen_goals": len(unseen), "uvfa": uvfa_report, "methods": {}, "per_goal": [],
+              "curves": {}}
+    for method in gen.methods:
+        per_goal, curves = adapt(method, training, unseen, gen, predicted)
+        result["methods"][method] = summarise(per_goal, gen.budget)
+        result["per_goal"].extend(per_goal)
+        result["curves"][method] = curves
+    prepare_out_dir(out)
+    write_json(out / "generalization.json", result)
+    if figures:
+        from experiments import plots
+
+        plots.generalization_figures(training.spec, result, out / "figures")
+    return result
+
+
+def format_table(result: dict) -> str:
+    head = f"{'method':<13}{'zero-shot':>10}{'median eps':>12}{'solved':>8}{'final win':>11}{'path':>7}"
+    lines = [head]
+    for method, s in result["methods"].items():
+        med = "n/a" if s["median_episodes_to_solve"] is None else f"{s['median_episodes_to_solve']:.0f}"
+        path = "n/a" if s["median_path_ratio"] is None else f"{s['median_path_ratio']:.2f}"
+        lines.append(f"{method:<13}{s['zero_shot_win_rate']:>10.2f}{med:>12}"
+                     f"{s['solved_within_budget']:>8.2f}{s['final_win_rate']:>11.2f}{path:>7}")
+    return "\n".join(lines)

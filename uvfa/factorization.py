@@ -1,0 +1,131 @@
+"""UVFA (Schaul et al. 2015) on the value table of the training goals, to seed unseen goals.
+
+1. Collect V_g(s) from the trained hierarchy for the training goals and turn it into
+   steps-to-go d = 1 + log V / log gamma (the sparse reward makes V = gamma^(d-1)).
+2. Complete the (states x training goals) table over its observed entries only (masked ALS),
+   rank chosen by the reconstruction error on held-out observed entries: state embeddings phi.
+3. Fit a two-stream bilinear map d(s, g) ~ [phi(s), x(s)]^T W [phi(g), x(g)] where x are cell
+   coordinates and the goal side uses the goal cell's *own* state embedding, so it carries
+   structure for goals never trained on (one-hot goals could not). The feature set and ridge
+   strength are chosen by leave-one-training-goal-out error.
+4. Predict d(s, g') for an unseen goal; seed Q(s, a) through the observed transitions.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+
+def steps_to_go(values: np.ndarray, gamma: float) -> np.ndarray:
+    return 1.0 + np.log(np.clip(values, 1e-12, 1.0)) / np.log(gamma)
+
+
+def masked_als(
+    table: np.ndarray, mask: np.ndarray, rank: int, reg: float = 1e-2, iters: int = 30, seed=0
+) -> tuple[np.ndarray, np.ndarray]:
+    """Low-rank ``table ~ U @ V.T`` fitted on ``mask`` entries only (alternating ridge)."""
+    rng = np.random.default_rng(seed)
+    n, m = table.shape
+    u = rng.normal(scale=0.1, size=(n, rank))
+    v = rng.normal(scale=0.1, size=(m, rank))
+    eye = reg * np.eye(rank)
+    for _ in range(iters):
+        for i in range(n):
+            a = v[mask[i]]
+            u[i] = np.linalg.solve(a.T @ a + eye, a.T @ table[i, mask[i]])
+        for j in range(m):
+            a = u[mask[:, j]]
+            v[j] = np.linalg.solve(a.T @ a + eye, a.T @ table[mask[:, j], j])
+    return u, v
+
+
+def choose_rank(table: np.ndarray, mask: np.ndarray, max_rank: int, seed: int = 0):
+    """Rank with the lowest error on 15% of the observed entries held out of the fit."""
+    rng = np.random.default_rng(seed)
+    held = mask & (rng.random(mask.shape) < 0.15)
+    fit = mask & ~held
+    errors = {}
+    for rank in range(1, max_rank + 1):
+        u, v = masked_als(table, fit, rank, seed=seed)
+        errors[rank] = float(np.abs((u @ v.T - table)[held]).mean()) if held.any() else 0.0
+    best = min(errors, key=errors.get)
+    return best, errors
+
+
+@dataclass
+class UVFAModel:
+    """Fitted two-stream model; ``predict(goal_ids)`` gives steps-to-go for every state."""
+
+    state_features: np.ndarray  # (S, p): [phi(s), coordinates]
+    weights: np.ndarray  # (p, p)
+    rank: int
+    feature_set: str
+    ridge: float
+    rank_errors: dict
+    reconstruction_mae: float  # completed table vs observed entries, training goals
+    loo_goal_mae: float  # leave-one-training-goal-out prediction error
+
+    def predict(self, goal_ids: np.ndarray) -> np.ndarray:
+        return self.state_features @ self.weights @ self.state_features[goal_ids].T
+
+
+def _features(phi: np.ndarray, coords: np.ndarray, feature_set: str) -> np.ndarray:
+    quad = (coords**2).sum(axis=1, keepdims=True)
+    ones = np.ones((len(coords), 1))
+    parts = {
+        "embedding": [ones, phi],
+        "coordinates": [ones, coords, quad],
+        "embedding+coordinates": [ones, phi, coords, quad],
+    }[feature_set]
+    return np.concatenate(parts, axis=1)
+
+
+def _fit_bilinear(h, goal_ids, table, mask, ridge):
+    """Ridge fit of table[s, j] ~ h[s] @ W @ h[goal_ids[j]] on the observed entries."""
+    rows, cols = np.nonzero(mask)
+    x = np.einsum("np,nq->npq", h[rows], h[goal_ids[cols]]).reshape(len(rows), -1)
+    p = h.shape[1]
+    w = np.linalg.solve(x.T @ x + ridge * np.eye(p * p), x.T @ table[rows, cols])
+    return w.reshape(p, p)
+
+
+FEATURE_SETS = ("embedding", "coordinates", "embedding+coordinates")
+RIDGES = (1e-3, 1e-1, 1e1)
+
+
+def fit_uvfa(
+    distances: np.ndarray, mask: np.ndarray, goal_ids: np.ndarray, coords: np.ndarray, seed=0
+) -> UVFAModel:
+    """``distances``: (S, G_train) steps-to-go, observed where ``mask``."""
+    max_rank = min(len(goal_ids), 8)
+    rank, rank_errors = choose_rank(distances, mask, max_rank, seed)
+    u, v = masked_als(distances, mask, rank, seed=seed)
+    reconstruction = float(np.abs((u @ v.T - distances)[mask]).mean())
+    phi = u * np.linalg.norm(v, axis=0)  # scale the embedding by each factor's goal weight
+    best = None
+    for feature_set in FEATURE_SETS:
+        h = _features(phi, coords, feature_set)
+        for ridge in RIDGES:
+            errs = []
+            for j in range(len(goal_ids)):
+                keep = np.arange(len(goal_ids)) != j
+                w = _fit_bilinear(h, goal_ids[keep], distances[:, keep], mask[:, keep], ridge)
+                pred = h @ w @ h[goal_ids[j]]
+                errs.append(np.abs(pred - distances[:, j])[mask[:, j]].mean())
+            score = float(np.mean(errs))
+            if best is None or score < best[0]:
+                best = (score, feature_set, ridge, h)
+    score, feature_set, ridge, h = best
+    weights = _fit_bilinear(h, goal_ids, distances, mask, ridge)
+    return UVFAModel(h, weights, rank, feature_set, ridge, rank_errors, reconstruction, score)
+
+
+def seeded_q(
+    predicted_steps: np.ndarray, goal_id: int, transitions: np.ndarray, gamma: float
+) -> np.ndarray:
+    """Q(s, a) = 1 if the observed move reaches the goal, else gamma * V_hat(next state)."""
+    v_hat = gamma ** (np.maximum(predicted_steps, 1.0) - 1.0)
+    nxt = np.where(transitions >= 0, transitions, np.arange(len(transitions))[:, None])
+    return np.where(nxt == goal_id, 1.0, gamma * v_hat[nxt])
