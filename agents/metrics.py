@@ -18,8 +18,10 @@ def snippets_of(episodes: list[EpisodeRecord], window: int) -> tuple[np.ndarray,
             states.append(s[t : t + window])
             actions.append(a[t : t + window])
         codes.extend(ep.codes)
-    return np.array(states).reshape(-1, window), np.array(actions).reshape(-1, window), np.array(
-        codes, dtype=np.int64
+    return (
+        np.array(states).reshape(-1, window),
+        np.array(actions).reshape(-1, window),
+        np.array(codes, dtype=np.int64),
     )
 
 

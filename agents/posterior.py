@@ -1,4 +1,4 @@
-"""q(c | xi): which latent code produced this trajectory snippet? Its log-likelihood is the MI reward.
+"""q(c | xi): which latent code produced this snippet? Its log-likelihood is the MI reward.
 
 A snippet is the window of the last L (state, action) pairs; positions before the start of an
 episode hold a padding token. Everything is batched: one forward pass scores a whole rollout.

@@ -14,6 +14,8 @@ from agents.posterior import PosteriorTrainer, SnippetPosterior
 from agents.rewards import RewardTerms, planner_reward, posterior_reward
 from envs.grid import BatchedGridMaze
 
+TERMS = ("env", "posterior", "planner")
+
 
 @dataclass
 class HierarchyParams:
@@ -21,7 +23,7 @@ class HierarchyParams:
 
     codes: int = 4
     window: int = 1
-    code_mode: str = "reselect"  # "fixed": one code per episode; "reselect": every m steps
+    code_mode: str = "fixed"  # "fixed": one code per episode; "reselect": every m steps
     reselect_every: int = 4
     beta: float = 0.01
     lam: float = 0.05
@@ -48,7 +50,7 @@ class TabularHierarchy:
     ) -> None:
         self.master_q = np.full((copies, n_states, n_goals, n_codes), master_init)
         self.worker_q = np.full((copies, n_states, n_codes, n_actions), worker_init)
-        self.worker_visits = np.zeros((copies, n_states, n_codes), dtype=np.int64)
+        self.worker_visits = np.zeros((copies, n_states, n_codes, n_actions), dtype=np.int64)
         self.seen_next = np.full((n_states, n_actions), -1, dtype=np.int64)
 
     @property
@@ -124,6 +126,7 @@ class HierarchyRunner:
         copy_of_env: np.ndarray | None = None,
         posterior_trainer: PosteriorTrainer | None = None,
         record: bool = False,
+        starts: np.ndarray | None = None,
     ) -> None:
         self.agent, self.env, self.params, self.rng = agent, env, params, rng
         self.posterior, self.posterior_trainer = posterior, posterior_trainer
@@ -131,6 +134,7 @@ class HierarchyRunner:
         n = env.n
         self.copy = np.zeros(n, dtype=np.int64) if copy_of_env is None else copy_of_env
         self.record = record
+        self.starts = starts
         self.window = params.window
         self._segments: list[tuple[np.ndarray, ...]] = []
         self._vector_steps = 0
@@ -141,7 +145,7 @@ class HierarchyRunner:
     def reset_all(self) -> None:
         n = self.env.n
         goals = self._draw_goals(n) if len(self.goal_pool) != n else self.goal_pool
-        self.env.reset(goals=goals)
+        self.env.reset(goals=goals, starts=self.starts)
         self.t = np.zeros(n, dtype=np.int64)
         self.codes = np.zeros(n, dtype=np.int64)
         self.hist_s = np.full((n, self.window), -1, dtype=np.int64)
@@ -174,7 +178,9 @@ class HierarchyRunner:
         agent, p, env = self.agent, self.params, self.env
         states, goals, cp = env.states.copy(), env.goals.copy(), self.copy
         first = self.t == 0
-        boundary = first | ((self.t % p.reselect_every == 0) if p.code_mode == "reselect" else first)
+        boundary = first | (
+            (self.t % p.reselect_every == 0) if p.code_mode == "reselect" else first
+        )
         live = np.ones(env.n, dtype=bool) if active is None else active
         if learn_master and (boundary & ~first & live).any():
             self._close_segments(boundary & ~first & live, states, np.zeros_like(first))
@@ -203,7 +209,7 @@ class HierarchyRunner:
             target = reward[i] + p.gamma * boot
             q_sa = agent.worker_q[ci, si, ki, ai]
             agent.worker_q[ci, si, ki, ai] = q_sa + p.worker_lr * (target - q_sa)
-            agent.worker_visits[ci, si, ki] += 1
+            agent.worker_visits[ci, si, ki, ai] += 1
 
         self.seg_return += p.gamma**self.seg_len * terms.master
         self.seg_len += 1
@@ -267,7 +273,7 @@ class HierarchyRunner:
                 goal=int(goals[i]),
                 success=bool(terminated[i]),
                 length=int(self.t[i]),
-                returns=dict(zip(("env", "posterior", "planner"), self.ep_terms[i].tolist())),
+                returns=dict(zip(TERMS, self.ep_terms[i].tolist(), strict=True)),
             )
             if self.record:
                 trace = self._traces[i]
@@ -297,8 +303,12 @@ def greedy_episodes(
     posterior: SnippetPosterior | None,
     max_steps: int,
     copy_of_env: np.ndarray | None = None,
+    starts: np.ndarray | None = None,
 ) -> list[EpisodeRecord]:
-    """One greedy episode per goal (no exploration, no learning), with full traces, in order."""
+    """One greedy episode per goal (no exploration, no learning), with full traces, in order.
+
+    Episodes start at ``starts`` (state ids, one per goal) or at the maze's start cells.
+    """
     env = BatchedGridMaze(spec, len(goals), max_episode_steps=max_steps)
     runner = HierarchyRunner(
         agent,
@@ -309,6 +319,7 @@ def greedy_episodes(
         goal_pool=np.asarray(goals),
         copy_of_env=copy_of_env,
         record=True,
+        starts=starts,
     )
     finished: dict[int, EpisodeRecord] = {}
     for _ in range(max_steps):

@@ -63,6 +63,15 @@ def cmd_generalize_grid(args: argparse.Namespace) -> None:
     print(f"written {out / 'generalization.json'}")
 
 
+def cmd_reproduce(args: argparse.Namespace) -> None:
+    from envs.maze import load_maze
+    from experiments import reproduce
+
+    load_maze(args.maze)
+    config_path(f"{args.maze}_4goals")
+    reproduce.run(Path(args.out), maze=args.maze, seeds=args.seeds, budget=args.budget)
+
+
 def add_commands(sub: argparse._SubParsersAction) -> None:
     from experiments.train_grid import GridConfig
 
@@ -96,3 +105,16 @@ def add_commands(sub: argparse._SubParsersAction) -> None:
     add_config_args(ggrid, GeneralizeConfig)
     add_config_args(ggrid, GridConfig)
     ggrid.set_defaults(func=cmd_generalize_grid)
+
+    rep = sub.add_parser(
+        "reproduce",
+        help="the paper's experiments and the generalisation study, 5 seeds (make run)",
+        formatter_class=argparse.ArgumentDefaultsHelpFormatter,
+    )
+    rep.add_argument(
+        "--maze", default="open", help="a maze with shipped MAZE_4goals/_8goals configs"
+    )
+    rep.add_argument("--seeds", type=int, default=5)
+    rep.add_argument("--budget", type=int, default=100, help="adaptation episodes per unseen goal")
+    rep.add_argument("--out", default="runs/reproduce")
+    rep.set_defaults(func=cmd_reproduce)

@@ -45,25 +45,40 @@ def unseen_goal_ids(training: GridTraining) -> np.ndarray:
     excluded = set(training.train_goal_ids.tolist()) | {spec.index(c) for c in spec.starts}
     start = spec.index(spec.starts[0])
     return np.array(
-        [
-            i
-            for i in range(spec.n_states)
-            if i not in excluded and spec.distances[start, i] >= 0
-        ],
+        [i for i in range(spec.n_states) if i not in excluded and spec.distances[start, i] >= 0],
         dtype=np.int64,
     )
 
 
 # --------------------------------------------------------------------- UVFA
 def training_value_table(training: GridTraining) -> tuple[np.ndarray, np.ndarray]:
-    """V_g(s) of the trained hierarchy for the training goals, and where it was observed."""
-    agent, spec = training.agent, training.spec
+    """V_g(s) of the trained hierarchy for the training goals, and where it was observed.
+
+    Measured, not read off the worker's Q table (which also holds the intrinsic terms and
+    optimistic untried entries): one greedy rollout from every state to every training goal,
+    V = gamma^(steps - 1) where the goal is reached, unobserved where it is not. Each goal keeps
+    the code the master gives it at the start cell, wherever the rollout begins.
+    """
+    spec, config = training.spec, training.config
     goals = training.train_goal_ids
-    start = spec.index(spec.starts[0])
-    codes = agent.master_q[0, start, goals].argmax(axis=1)  # the code each goal is given
-    values = agent.worker_q[0][:, codes].max(axis=2)  # (S, G_train)
-    observed = (agent.worker_visits[0][:, codes] > 0) & (values > 0)
-    observed[goals, np.arange(len(goals))] = False  # the goal cell itself is terminal
+    n_states = spec.n_states
+    agent = training.agent.replicate(1)
+    codes = agent.master_q[0, spec.index(spec.starts[0]), goals].argmax(axis=1)
+    agent.master_q[0, :, goals] = 0.0
+    agent.master_q[0, :, goals, codes] = 1.0
+    starts = np.repeat(np.arange(n_states), len(goals))
+    episodes = greedy_episodes(
+        agent,
+        spec,
+        np.tile(goals, n_states),
+        config,
+        None,
+        config.time_limit(spec),
+        starts=starts,
+    )
+    steps = np.array([ep.length if ep.success else -1 for ep in episodes]).reshape(n_states, -1)
+    observed = steps > 0
+    values = np.where(observed, config.gamma ** (np.maximum(steps, 1) - 1.0), 0.0)
     return values, observed
 
 
@@ -93,7 +108,9 @@ def fit_training_uvfa(training: GridTraining, unseen: np.ndarray):
 def method_agent(method, training, unseen, predicted) -> tuple[TabularHierarchy, HierarchyParams]:
     """The starting point of ``method``: one independent learner copy per unseen goal."""
     n_copies, spec, config = len(unseen), training.spec, training.config
-    params = HierarchyParams(**{f.name: getattr(config, f.name) for f in dataclasses.fields(HierarchyParams)})
+    params = HierarchyParams(
+        **{f.name: getattr(config, f.name) for f in dataclasses.fields(HierarchyParams)}
+    )
     params.beta = 0.0
     if method == "scratch":
         params.codes, params.code_mode, params.lam = 1, "fixed", 0.0
@@ -109,7 +126,7 @@ def method_agent(method, training, unseen, predicted) -> tuple[TabularHierarchy,
             ]
         )
         agent.worker_q = np.concatenate([agent.worker_q, seeds[:, :, None, :]], axis=2)
-        agent.worker_visits = np.pad(agent.worker_visits, ((0, 0), (0, 0), (0, 1)))
+        agent.worker_visits = np.pad(agent.worker_visits, ((0, 0), (0, 0), (0, 1), (0, 0)))
         v_hat = config.gamma ** (np.maximum(predicted.T, 1.0) - 1.0)  # (U, S)
         agent.master_q = np.pad(agent.master_q, ((0, 0), (0, 0), (0, 0), (0, 1)))
         rows = np.arange(n_copies)
@@ -119,7 +136,9 @@ def method_agent(method, training, unseen, predicted) -> tuple[TabularHierarchy,
     return agent, params
 
 
-def adapt(method: str, training: GridTraining, unseen: np.ndarray, gen: GeneralizeConfig, predicted):
+def adapt(
+    method: str, training: GridTraining, unseen: np.ndarray, gen: GeneralizeConfig, predicted
+):
     spec, config = training.spec, training.config
     limit = config.time_limit(spec)
     agent, params = method_agent(method, training, unseen, predicted)
@@ -136,8 +155,9 @@ def adapt(method: str, training: GridTraining, unseen: np.ndarray, gen: Generali
             runner.reset_all()
             active = np.ones(len(unseen), dtype=bool)
             while active.any():
-                done = runner.step(0.0, gen.adapt_eps, learn_worker=method != "mlsh_warmup",
-                                   active=active)
+                done = runner.step(
+                    0.0, gen.adapt_eps, learn_worker=method != "mlsh_warmup", active=active
+                )
                 active &= ~done
             runner.update_master()
         evals = greedy_episodes(agent, spec, unseen, params, None, limit, copy_of_env=copies)
@@ -145,7 +165,9 @@ def adapt(method: str, training: GridTraining, unseen: np.ndarray, gen: Generali
         lengths = np.array([ep.length for ep in evals])
         solved_at[(solved_at < 0) & success] = episode
         win_curve.append(float(success.mean()))
-        path_curve.append(float(np.median(lengths[success] / optimal[success])) if success.any() else None)
+        path_curve.append(
+            float(np.median(lengths[success] / optimal[success])) if success.any() else None
+        )
     per_goal = [
         {
             "goal": list(spec.free_cells[g]),
@@ -163,8 +185,9 @@ def adapt(method: str, training: GridTraining, unseen: np.ndarray, gen: Generali
 
 def summarise(per_goal: list[dict], budget: int) -> dict:
     """Medians over unseen goals; a goal not solved in the budget counts as 'more than budget'."""
-    solve = np.array([g["episodes_to_solve"] if g["episodes_to_solve"] is not None else np.inf
-                      for g in per_goal])
+    solve = np.array(
+        [g["episodes_to_solve"] if g["episodes_to_solve"] is not None else np.inf for g in per_goal]
+    )
     median = float(np.median(solve))
     ratios = [g["path_length"] / max(g["optimal_length"], 1) for g in per_goal if g["path_length"]]
     return {
@@ -182,9 +205,15 @@ def run_protocol(training: GridTraining, gen: GeneralizeConfig, out: Path, figur
     if len(unseen) == 0:
         raise ConfigError("no unseen goal left: every reachable free cell is a training goal")
     predicted, uvfa_report = fit_training_uvfa(training, unseen)
-    result = {"maze": training.spec.name, "train_goals": [list(g) for g in training.spec.goals],
-              "n_unseen_goals": len(unseen), "uvfa": uvfa_report, "methods": {}, "per_goal": [],
-              "curves": {}}
+    result = {
+        "maze": training.spec.name,
+        "train_goals": [list(g) for g in training.spec.goals],
+        "n_unseen_goals": len(unseen),
+        "uvfa": uvfa_report,
+        "methods": {},
+        "per_goal": [],
+        "curves": {},
+    }
     for method in gen.methods:
         per_goal, curves = adapt(method, training, unseen, gen, predicted)
         result["methods"][method] = summarise(per_goal, gen.budget)
@@ -200,11 +229,17 @@ def run_protocol(training: GridTraining, gen: GeneralizeConfig, out: Path, figur
 
 
 def format_table(result: dict) -> str:
-    head = f"{'method':<13}{'zero-shot':>10}{'median eps':>12}{'solved':>8}{'final win':>11}{'path':>7}"
-    lines = [head]
+    columns = ("zero-shot", "median eps", "solved", "final win", "path")
+    lines = [f"{'method':<13}" + "".join(f"{c:>11}" for c in columns)]
     for method, s in result["methods"].items():
-        med = "n/a" if s["median_episodes_to_solve"] is None else f"{s['median_episodes_to_solve']:.0f}"
+        med = (
+            "n/a"
+            if s["median_episodes_to_solve"] is None
+            else f"{s['median_episodes_to_solve']:.0f}"
+        )
         path = "n/a" if s["median_path_ratio"] is None else f"{s['median_path_ratio']:.2f}"
-        lines.append(f"{method:<13}{s['zero_shot_win_rate']:>10.2f}{med:>12}"
-                     f"{s['solved_within_budget']:>8.2f}{s['final_win_rate']:>11.2f}{path:>7}")
+        lines.append(
+            f"{method:<13}{s['zero_shot_win_rate']:>11.2f}{med:>11}"
+            f"{s['solved_within_budget']:>11.2f}{s['final_win_rate']:>11.2f}{path:>11}"
+        )
     return "\n".join(lines)

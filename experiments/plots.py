@@ -7,10 +7,10 @@ from pathlib import Path
 import matplotlib
 
 matplotlib.use("Agg")
-import matplotlib.pyplot as plt  # noqa: E402
-import numpy as np  # noqa: E402
+import matplotlib.pyplot as plt
+import numpy as np
 
-from envs.maze import MazeSpec  # noqa: E402
+from envs.maze import MazeSpec
 
 
 def code_colours(n_codes: int) -> np.ndarray:
@@ -36,13 +36,19 @@ def draw_paths(ax, spec: MazeSpec, episodes, n_codes: int, title: str) -> None:
         jitter = (k % 5 - 2) * 0.06  # keep overlapping paths apart
         for t in range(len(path) - 1):
             (r0, c0), (r1, c1) = path[t], path[t + 1]
-            ax.plot([c0 + jitter, c1 + jitter], [r0 + jitter, r1 + jitter],
-                    color=colours[ep.codes[t]], lw=2.2)
+            ax.plot(
+                [c0 + jitter, c1 + jitter],
+                [r0 + jitter, r1 + jitter],
+                color=colours[ep.codes[t]],
+                lw=2.2,
+            )
         gr, gc = cells[ep.goal]
         ax.plot(gc, gr, marker="*", ms=12, color="gold", mec="k")
     sr, sc = spec.starts[0]
     ax.plot(sc, sr, marker="o", ms=9, color="white", mec="k")
-    handles = [plt.Line2D([], [], color=colours[c], lw=3, label=f"code {c}") for c in range(n_codes)]
+    handles = [
+        plt.Line2D([], [], color=colours[c], lw=3, label=f"code {c}") for c in range(n_codes)
+    ]
     ax.legend(handles=handles, fontsize=6, loc="upper left", bbox_to_anchor=(1.0, 1.0))
     ax.set_title(title, fontsize=9)
 
@@ -78,8 +84,9 @@ def training_figures(training, summary: dict, fig_dir: Path) -> None:
     fig, ax = plt.subplots(figsize=(1.2 + 0.5 * table.shape[1], 1.0 + 0.4 * table.shape[0]))
     im = ax.imshow(share, cmap="viridis", vmin=0, vmax=1)
     ax.set_xticks(range(table.shape[1]), [f"c{c}" for c in range(table.shape[1])], fontsize=7)
-    ax.set_yticks(range(table.shape[0]), [str(tuple(g)) for g in summary["train_goals"]],
-                  fontsize=7)
+    ax.set_yticks(
+        range(table.shape[0]), [str(tuple(g)) for g in summary["train_goals"]], fontsize=7
+    )
     ax.set_xlabel("latent code")
     ax.set_ylabel("goal")
     ax.set_title("code usage per goal (share of steps)", fontsize=9)
@@ -89,15 +96,24 @@ def training_figures(training, summary: dict, fig_dir: Path) -> None:
     plt.close(fig)
 
     fig, ax = plt.subplots(figsize=(6, 5))
-    draw_paths(ax, training.spec, training.greedy(), training.config.codes,
-               f"greedy paths to the training goals, {training.spec.name}")
+    draw_paths(
+        ax,
+        training.spec,
+        training.greedy(),
+        training.config.codes,
+        f"greedy paths to the training goals, {training.spec.name}",
+    )
     fig.tight_layout()
     fig.savefig(fig_dir / "trajectories.png", dpi=110)
     plt.close(fig)
 
 
-METHOD_COLOURS = {"ihrl": "tab:blue", "ihrl_uvfa": "tab:green", "mlsh_warmup": "tab:orange",
-                  "scratch": "tab:red"}
+METHOD_COLOURS = {
+    "ihrl": "tab:blue",
+    "ihrl_uvfa": "tab:green",
+    "mlsh_warmup": "tab:orange",
+    "scratch": "tab:red",
+}
 
 
 def generalization_figures(spec: MazeSpec, result: dict, fig_dir: Path) -> None:
@@ -108,24 +124,40 @@ def generalization_figures(spec: MazeSpec, result: dict, fig_dir: Path) -> None:
     fig, axes = plt.subplots(1, 4, figsize=(17, 3.4))
     for m in methods:
         rows = [g for g in result["per_goal"] if g["method"] == m]
-        solve = [g["episodes_to_solve"] if g["episodes_to_solve"] is not None else budget + 1
-                 for g in rows]
+        solve = [
+            g["episodes_to_solve"] if g["episodes_to_solve"] is not None else budget + 1
+            for g in rows
+        ]
         colour = METHOD_COLOURS.get(m)
         axes[0].plot(range(len(rows)), solve, ".", color=colour, label=m, ms=4)
         axes[1].bar(m, np.mean([g["final_win_rate"] for g in rows]), color=colour)
         curves = result["curves"][m]
         axes[2].plot(curves["win_rate"], color=colour, label=m)
-        axes[3].plot([np.nan if v is None else v for v in curves["median_path_ratio"]],
-                     color=colour, label=m)
+        axes[3].plot(
+            [np.nan if v is None else v for v in curves["median_path_ratio"]], color=colour, label=m
+        )
     axes[0].axhline(budget + 1, color="k", lw=0.5, ls=":")
-    axes[0].set(xlabel="unseen goal", ylabel="episodes to solve", yscale="symlog",
-                title="updates to solve each goal (top line: not solved)")
+    axes[0].set(
+        xlabel="unseen goal",
+        ylabel="episodes to solve",
+        yscale="symlog",
+        title="updates to solve each goal (top line: not solved)",
+    )
     axes[1].set(ylim=(0, 1.05), title="target reached after the budget")
     axes[1].tick_params(axis="x", labelsize=7)
-    axes[2].set(xlabel="adaptation episodes", ylabel="greedy win rate", ylim=(-0.02, 1.02),
-                title="win rate", xscale="symlog")
-    axes[3].set(xlabel="adaptation episodes", ylabel="median path / BFS", title="path length",
-                xscale="symlog")
+    axes[2].set(
+        xlabel="adaptation episodes",
+        ylabel="greedy win rate",
+        ylim=(-0.02, 1.02),
+        title="win rate",
+        xscale="symlog",
+    )
+    axes[3].set(
+        xlabel="adaptation episodes",
+        ylabel="median path / BFS",
+        title="path length",
+        xscale="symlog",
+    )
     for ax in axes[[0, 2, 3]]:
         ax.legend(fontsize=7)
         ax.title.set_fontsize(9)
@@ -141,8 +173,9 @@ def generalization_figures(spec: MazeSpec, result: dict, fig_dir: Path) -> None:
                 e = g["episodes_to_solve"]
                 grid[tuple(g["goal"])] = budget + 1 if e is None else e
         ax.imshow(spec.walls, cmap="Greys", vmin=0, vmax=1.4)
-        im = ax.imshow(grid, cmap="magma_r", norm=matplotlib.colors.SymLogNorm(1, vmin=0,
-                       vmax=budget + 1))
+        im = ax.imshow(
+            grid, cmap="magma_r", norm=matplotlib.colors.SymLogNorm(1, vmin=0, vmax=budget + 1)
+        )
         for r, c in result["train_goals"]:
             ax.plot(c, r, marker="*", color="cyan", ms=10, mec="k")
         ax.set_title(f"{m}: episodes to solve", fontsize=9)

@@ -49,7 +49,7 @@ class GridConfig(HierarchyParams):
     posterior_lr: float = 3e-3
     posterior_hidden: int = 64
     posterior_batch: int = 256
-    posterior_capacity: int = 20000
+    posterior_capacity: int = 4096  # recent rollouts only: early random-code data misleads
     posterior_every: int = 2
     eval_every: int = 250
 

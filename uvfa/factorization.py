@@ -23,14 +23,19 @@ def steps_to_go(values: np.ndarray, gamma: float) -> np.ndarray:
 
 
 def masked_als(
-    table: np.ndarray, mask: np.ndarray, rank: int, reg: float = 1e-2, iters: int = 30, seed=0
+    table: np.ndarray, mask: np.ndarray, rank: int, reg: float = 1e-2, iters: int = 30
 ) -> tuple[np.ndarray, np.ndarray]:
-    """Low-rank ``table ~ U @ V.T`` fitted on ``mask`` entries only (alternating ridge)."""
-    rng = np.random.default_rng(seed)
-    n, m = table.shape
-    u = rng.normal(scale=0.1, size=(n, rank))
-    v = rng.normal(scale=0.1, size=(m, rank))
+    """Low-rank ``table ~ U @ V.T`` fitted on ``mask`` entries only (alternating ridge).
+
+    Spectral start (SVD of the rescaled zero-filled table): a small random start was seen to
+    stall far from the optimum.
+    """
+    filled = np.where(mask, table, 0.0) / max(mask.mean(), 1e-12)
+    left, sing, right = np.linalg.svd(filled, full_matrices=False)
+    u = left[:, :rank] * np.sqrt(sing[:rank])
+    v = right[:rank].T * np.sqrt(sing[:rank])
     eye = reg * np.eye(rank)
+    n, m = table.shape
     for _ in range(iters):
         for i in range(n):
             a = v[mask[i]]
@@ -45,10 +50,11 @@ def choose_rank(table: np.ndarray, mask: np.ndarray, max_rank: int, seed: int = 
     """Rank with the lowest error on 15% of the observed entries held out of the fit."""
     rng = np.random.default_rng(seed)
     held = mask & (rng.random(mask.shape) < 0.15)
+    held &= (mask & ~held).sum(axis=1, keepdims=True) >= 1  # every row keeps a fitted entry
     fit = mask & ~held
     errors = {}
     for rank in range(1, max_rank + 1):
-        u, v = masked_als(table, fit, rank, seed=seed)
+        u, v = masked_als(table, fit, rank)
         errors[rank] = float(np.abs((u @ v.T - table)[held]).mean()) if held.any() else 0.0
     best = min(errors, key=errors.get)
     return best, errors
@@ -101,7 +107,7 @@ def fit_uvfa(
     """``distances``: (S, G_train) steps-to-go, observed where ``mask``."""
     max_rank = min(len(goal_ids), 8)
     rank, rank_errors = choose_rank(distances, mask, max_rank, seed)
-    u, v = masked_als(distances, mask, rank, seed=seed)
+    u, v = masked_als(distances, mask, rank)
     reconstruction = float(np.abs((u @ v.T - distances)[mask]).mean())
     phi = u * np.linalg.norm(v, axis=0)  # scale the embedding by each factor's goal weight
     best = None

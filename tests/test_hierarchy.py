@@ -1,0 +1,144 @@
+import json
+
+import numpy as np
+import pytest
+
+from agents.rewards import RewardTerms, planner_reward, posterior_reward
+from experiments.cli import main
+from experiments.train_grid import GridConfig, GridTraining, resume, run, start
+
+CORRIDOR = "#########\n#G..S..G#\n#########"
+
+
+def tiny_config(**kw) -> GridConfig:
+    base = dict(maze=CORRIDOR, codes=2, n_envs=16, steps=1000, eval_every=100, seed=3)
+    base.update(kw)
+    return GridConfig(**base)
+
+
+def test_reward_composition_sums_exactly_the_logged_terms():
+    rng = np.random.default_rng(0)
+    env, post, plan = rng.random(50), rng.normal(size=50), -(rng.random(50) < 0.2).astype(float)
+    terms = RewardTerms(env, post, plan.astype(float), beta=0.3, lam=0.7)
+    assert np.array_equal(terms.total, env + 0.3 * post + 0.7 * plan)
+    assert np.array_equal(terms.master, env + 0.7 * plan)
+
+
+def test_posterior_reward_is_zero_at_the_prior_and_bounded():
+    k = 4
+    assert posterior_reward(np.log(np.full(3, 1 / k)), k) == pytest.approx(np.zeros(3))
+    assert posterior_reward(np.array([0.0, -50.0]), k).tolist() == [np.log(k), -np.log(k)]
+
+
+def test_planner_reward_zero_for_one_code_negative_with_switches():
+    first = np.array([True, False, False, False])
+    codes = np.array([2, 2, 2, 2])
+    assert planner_reward(np.roll(codes, 1), codes, first).sum() == 0.0
+    switching = np.array([1, 1, 3, 1])
+    assert planner_reward(np.array([0, 1, 1, 3]), switching, first).tolist() == [0, 0, -1, -1]
+
+
+def test_two_goals_two_codes_are_recovered_and_separated(tmp_path):
+    training = start(tiny_config(), tmp_path)
+    summary = run(training, tmp_path, progress=False, figures=False)
+    assert summary["train_win_rate"] == 1.0
+    assert summary["median_path_ratio"] == 1.0
+    table = np.array(summary["code_goal_contingency"])
+    assert table.argmax(axis=1).tolist() in ([0, 1], [1, 0])  # one distinct code per goal
+    assert summary["posterior_accuracy"] >= 0.9
+    assert summary["mutual_information_nats"] >= 0.5 * np.log(2)
+
+
+def _strip_clock(summary: dict) -> dict:
+    return {k: v for k, v in summary.items() if k != "wall_clock_s"}
+
+
+def test_same_seed_same_metrics_and_resume_matches(tmp_path):
+    a, b, c = tmp_path / "a", tmp_path / "b", tmp_path / "c"
+    full = run(start(tiny_config(steps=300), a), a, progress=False, figures=False)
+    again = run(start(tiny_config(steps=300), b), b, progress=False, figures=False)
+    assert _strip_clock(full) == _strip_clock(again)
+    assert run(start(tiny_config(steps=300), c), c, progress=False, stop_at=100) is None
+    resumed = run(resume(c), c, progress=False, figures=False)
+    assert _strip_clock(resumed) == _strip_clock(full)
+    rows = [json.loads(line) for line in (c / "metrics.jsonl").read_text().splitlines()]
+    assert [r["iteration"] for r in rows] == [100, 200, 300]
+
+
+def test_run_directory_is_complete(tmp_path):
+    out = tmp_path / "run"
+    code = main(
+        [
+            "train",
+            "grid",
+            "--maze",
+            "u_maze",
+            "--codes",
+            "2",
+            "--steps",
+            "200",
+            "--eval-every",
+            "100",
+            "--n-envs",
+            "8",
+            "--out",
+            str(out),
+            "--no-progress",
+        ]
+    )
+    assert code == 0
+    for name in (
+        "config.json",
+        "metrics.jsonl",
+        "metrics.json",
+        "checkpoint.pkl",
+        "figures/learning_curves.png",
+        "figures/code_usage.png",
+        "figures/trajectories.png",
+    ):
+        assert (out / name).is_file(), name
+    metrics = json.loads((out / "metrics.json").read_text())
+    for key in (
+        "train_win_rate",
+        "median_path_ratio",
+        "single_code_share",
+        "posterior_accuracy",
+        "mutual_information_nats",
+        "mutual_information_max_nats",
+    ):
+        assert key in metrics
+
+
+@pytest.mark.parametrize(
+    "argv, words",
+    [
+        (["--train-goals", "0,0"], "inside a wall"),
+        (["--train-goals", "40,1"], "outside maze"),
+        (["--maze", "nowhere"], "unknown maze"),
+        (["--codes", "0"], "codes must be >= 1"),
+        (["--code-mode", "sometimes"], "code_mode"),
+        (["--config", "no_such_config"], "unknown config"),
+    ],
+)
+def test_bad_training_input_exits_2_and_writes_nothing(tmp_path, capsys, argv, words):
+    out = tmp_path / "never"
+    assert main(["train", "grid", "--out", str(out), "--no-progress", *argv]) == 2
+    err = capsys.readouterr().err.strip()
+    assert words in err and "\n" not in err
+    assert not out.exists()
+
+
+def test_unknown_config_key_in_file(tmp_path, capsys):
+    cfg = tmp_path / "bad.toml"
+    cfg.write_text('maze = "open"\nlearning_rate = 0.1\n')
+    assert main(["train", "grid", "--config", str(cfg), "--out", str(tmp_path / "x")]) == 2
+    assert "unknown config key 'learning_rate'" in capsys.readouterr().err
+
+
+def test_greedy_training_is_deterministic_given_state():
+    training = GridTraining(tiny_config(steps=50))
+    for _ in range(50):
+        training.train_iteration()
+    first = [(e.states, e.codes) for e in training.greedy()]
+    second = [(e.states, e.codes) for e in training.greedy()]
+    assert first == second

@@ -1,0 +1,92 @@
+import json
+
+import numpy as np
+
+from envs.maze import load_maze
+from experiments.cli import main
+from uvfa.factorization import fit_uvfa, masked_als, seeded_q, steps_to_go
+
+
+def test_masked_als_completes_a_low_rank_table():
+    rng = np.random.default_rng(0)
+    table = rng.normal(size=(40, 2)) @ rng.normal(size=(2, 8))
+    mask = rng.random(table.shape) < 0.7
+    mask[:, :3] = True  # every row keeps more observed entries than the rank
+    u, v = masked_als(table, mask, rank=2, reg=1e-6, iters=60)
+    assert np.abs(u @ v.T - table)[~mask].max() < 1e-3  # the entries it never saw
+
+
+def test_steps_to_go_inverts_the_sparse_value():
+    gamma = 0.9
+    d = np.array([1.0, 2.0, 7.0])
+    assert np.allclose(steps_to_go(gamma ** (d - 1), gamma), d)
+
+
+def test_uvfa_predicts_unseen_goals_on_the_open_room():
+    spec = load_maze("open")
+    train = np.array([spec.index(g) for g in [(1, 1), (1, 9), (9, 1), (9, 9), (5, 1), (1, 5)]])
+    distances = spec.distances[:, train].astype(float)
+    mask = distances > 0
+    coords = np.array(spec.free_cells, float) / max(spec.shape)
+    model = fit_uvfa(distances, mask, train, coords)
+    unseen = np.array([spec.index(g) for g in [(3, 3), (7, 6), (2, 8)]])
+    predicted = model.predict(unseen)
+    true = spec.distances[:, unseen]
+    assert np.abs(predicted - true).mean() < 1.5  # steps, over every state
+    # the seeded values lead a greedy agent to each unseen goal along a shortest path
+    for j, goal in enumerate(unseen):
+        q = seeded_q(predicted[:, j], goal, spec.transitions, 0.95)
+        s, steps = spec.index(spec.starts[0]), 0
+        while s != goal and steps < 40:
+            s, steps = spec.transitions[s, q[s].argmax()], steps + 1
+        assert s == goal and steps == spec.distances[spec.index(spec.starts[0]), goal]
+
+
+def test_generalize_cli_writes_every_method(tmp_path):
+    out = tmp_path / "gen"
+    code = main(
+        [
+            "generalize",
+            "grid",
+            "--maze",
+            "u_maze",
+            "--train-goals",
+            "3,1",
+            "1,3",
+            "--codes",
+            "2",
+            "--steps",
+            "300",
+            "--n-envs",
+            "8",
+            "--budget",
+            "5",
+            "--out",
+            str(out),
+            "--no-progress",
+        ]
+    )
+    assert code == 0
+    result = json.loads((out / "generalization.json").read_text())
+    assert set(result["methods"]) == {"ihrl", "ihrl_uvfa", "mlsh_warmup", "scratch"}
+    for summary in result["methods"].values():
+        assert {
+            "zero_shot_win_rate",
+            "median_episodes_to_solve",
+            "final_win_rate",
+            "median_path_ratio",
+        } <= set(summary)
+    goals = {tuple(g["goal"]) for g in result["per_goal"]}
+    assert goals == {(1, 2), (3, 2), (3, 3), (2, 3)}  # every free cell but S and the G cells
+    row = result["per_goal"][0]
+    assert set(row) >= {
+        "goal",
+        "method",
+        "zero_shot_success",
+        "episodes_to_solve",
+        "final_win_rate",
+        "path_length",
+        "optimal_length",
+    }
+    assert (out / "figures" / "figure6_generalization.png").is_file()
+    assert (out / "figures" / "episodes_to_solve_heatmaps.png").is_file()
