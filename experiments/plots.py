@@ -137,6 +137,9 @@ def generalization_figures(spec: MazeSpec, result: dict, fig_dir: Path) -> None:
             [np.nan if v is None else v for v in curves["median_path_ratio"]], color=colour, label=m
         )
     axes[0].axhline(budget + 1, color="k", lw=0.5, ls=":")
+    axes[0].set_ylim(bottom=0)
+    axes[2].set_xlim(left=0)
+    axes[3].set_xlim(left=0)
     axes[0].set(
         xlabel="unseen goal",
         ylabel="episodes to solve",
