@@ -33,3 +33,22 @@ def test_console_script_runs():
         text=True,
     )
     assert proc.returncode == 2 and proc.stderr.count("\n") == 1
+
+
+@pytest.mark.parametrize(
+    "text, words",
+    [
+        ("#####\n#S.#\n#####\n", "ragged rows"),
+        ("#####\n#S?G#\n#####\n", "unknown character '?'"),
+        ("###\n###\n", "no free cell"),
+        ("#####\n#S#G#\n#####\n", "cannot be reached"),
+    ],
+)
+def test_malformed_maze_files_exit_2_from_the_cli(tmp_path, capsys, text, words):
+    maze = tmp_path / "bad.txt"
+    maze.write_text(text)
+    out = tmp_path / "run"
+    assert main(["train", "grid", "--maze", str(maze), "--out", str(out), "--no-progress"]) == 2
+    err = capsys.readouterr().err.strip()
+    assert words in err and "\n" not in err
+    assert not out.exists()
