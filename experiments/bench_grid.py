@@ -21,16 +21,20 @@ def _rate(steps: int, seconds: float) -> float:
     return steps / seconds
 
 
-def bench_single(maze: str, steps: int, seed: int) -> float:
-    env = gym.make("ihrl/GridMaze-v0", maze=maze)
+def bench_gym_env(env: gym.Env, n_actions: int, steps: int, seed: int) -> float:
+    """Random actions through the gymnasium API, resetting at episode ends."""
     env.reset(seed=seed)
-    actions = np.random.default_rng(seed).integers(4, size=steps).tolist()
+    actions = np.random.default_rng(seed).integers(n_actions, size=steps).tolist()
     start = time.perf_counter()
     for a in actions:
         _, _, terminated, truncated, _ = env.step(a)
         if terminated or truncated:
             env.reset()
     return _rate(steps, time.perf_counter() - start)
+
+
+def bench_single(maze: str, steps: int, seed: int) -> float:
+    return bench_gym_env(gym.make("ihrl/GridMaze-v0", maze=maze), 4, steps, seed)
 
 
 def bench_batched(maze: str, n_envs: int, steps: int, seed: int) -> float:
@@ -59,15 +63,8 @@ def bench_minigrid(steps: int, seed: int) -> float | None:
         import minigrid  # noqa: F401  (registers the MiniGrid ids)
     except ImportError:
         return None
-    env = gym.make("MiniGrid-FourRooms-v0")
-    env.reset(seed=seed)
-    actions = np.random.default_rng(seed).integers(3, size=steps).tolist()
-    start = time.perf_counter()
-    for a in actions:
-        _, _, terminated, truncated, _ = env.step(a)
-        if terminated or truncated:
-            env.reset()
-    return _rate(steps, time.perf_counter() - start)
+    # actions 0-2: turn left, turn right, forward (the moves; the rest are no-ops here)
+    return bench_gym_env(gym.make("MiniGrid-FourRooms-v0"), 3, steps, seed)
 
 
 def run(out: Path, maze: str = "four_rooms", n_envs: int = 4096, seed: int = 0) -> dict:

@@ -264,11 +264,16 @@ def start(config: GridConfig, out: Path) -> GridTraining:
     return training
 
 
-def resume_finished(run_dir: Path) -> GridTraining:
-    """A finished run's trained state (for evaluation, generalisation, recording)."""
+def load_grid_run(run_dir: Path) -> GridTraining:
     training = load_checkpoint(run_dir)
     if not isinstance(training, GridTraining):
         raise ConfigError(f"{str(run_dir)!r} holds no grid run checkpoint")
+    return training
+
+
+def resume_finished(run_dir: Path) -> GridTraining:
+    """A finished run's trained state (for evaluation, generalisation, recording)."""
+    training = load_grid_run(run_dir)
     if training.iteration < training.config.steps:
         raise ConfigError(
             f"run {str(run_dir)!r} stopped at step {training.iteration} of "
@@ -279,9 +284,7 @@ def resume_finished(run_dir: Path) -> GridTraining:
 
 def resume(run_dir: Path) -> GridTraining:
     """Load the last checkpoint; metrics rows logged after it are dropped (they are redone)."""
-    training = load_checkpoint(run_dir)
-    if not isinstance(training, GridTraining):
-        raise ConfigError(f"{str(run_dir)!r} holds no grid run checkpoint")
+    training = load_grid_run(run_dir)
     (run_dir / "metrics.jsonl").unlink(missing_ok=True)
     for row in training.history:
         append_jsonl(run_dir / "metrics.jsonl", row)
