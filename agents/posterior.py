@@ -78,17 +78,3 @@ class PosteriorTrainer:
         loss.backward()
         self.optimizer.step()
         return loss.item()
-
-    def state_dict(self) -> dict:
-        return {
-            "optimizer": self.optimizer.state_dict(),
-            "tokens": self.tokens,
-            "codes": self.codes,
-            "size": self.size,
-            "head": self.head,
-        }
-
-    def load_state_dict(self, state: dict) -> None:
-        self.optimizer.load_state_dict(state["optimizer"])
-        self.tokens[:], self.codes[:] = state["tokens"], state["codes"]
-        self.size, self.head = int(state["size"]), int(state["head"])

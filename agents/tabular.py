@@ -53,10 +53,6 @@ class TabularHierarchy:
         self.worker_visits = np.zeros((copies, n_states, n_codes, n_actions), dtype=np.int64)
         self.seen_next = np.full((n_states, n_actions), -1, dtype=np.int64)
 
-    @property
-    def n_codes(self) -> int:
-        return self.worker_q.shape[2]
-
     def replicate(self, copies: int) -> TabularHierarchy:
         """``copies`` independent clones of copy 0 (one per goal to adapt on)."""
         clone = TabularHierarchy.__new__(TabularHierarchy)
@@ -65,23 +61,6 @@ class TabularHierarchy:
         clone.worker_visits = np.repeat(self.worker_visits[:1], copies, axis=0)
         clone.seen_next = self.seen_next.copy()
         return clone
-
-    def state_dict(self) -> dict:
-        return {
-            "master_q": self.master_q,
-            "worker_q": self.worker_q,
-            "worker_visits": self.worker_visits,
-            "seen_next": self.seen_next,
-        }
-
-    @classmethod
-    def from_state_dict(cls, state: dict) -> TabularHierarchy:
-        agent = cls.__new__(cls)
-        agent.master_q = np.array(state["master_q"])
-        agent.worker_q = np.array(state["worker_q"])
-        agent.worker_visits = np.array(state["worker_visits"])
-        agent.seen_next = np.array(state["seen_next"])
-        return agent
 
 
 def epsilon_greedy(values: np.ndarray, epsilon: float, rng: np.random.Generator) -> np.ndarray:

@@ -26,14 +26,10 @@ def parse_cell(text: str) -> list[int]:
     return [r, c]
 
 
-def _field_types(cls) -> dict[str, Any]:
-    return typing.get_type_hints(cls)
-
-
 def add_config_args(parser: argparse.ArgumentParser, cls) -> None:
     """One ``--flag`` per dataclass field; defaults stay None so only given flags override."""
     group = parser.add_argument_group(f"{cls.__name__} (override a --config file)")
-    hints = _field_types(cls)
+    hints = typing.get_type_hints(cls)
     for f in dataclasses.fields(cls):
         flag = "--" + f.name.replace("_", "-")
         kind = hints[f.name]
@@ -92,7 +88,7 @@ def from_dict(cls: type[C], values: dict[str, Any]) -> C:
         raise ConfigError(
             f"unknown config key {unknown[0]!r}; known keys: {', '.join(sorted(names))}"
         )
-    hints = _field_types(cls)
+    hints = typing.get_type_hints(cls)
     for key, value in values.items():
         base = _optional_base(hints[key])
         if base in (int, float) and (isinstance(value, bool) or not isinstance(value, int | float)):
