@@ -137,26 +137,32 @@ class GridTraining:
         self.iteration += 1
 
     # ----------------------------------------------------------------- evaluation
-    def greedy(self, goal_ids: np.ndarray | None = None):
-        goal_ids = self.train_goal_ids if goal_ids is None else goal_ids
+    def greedy(self):
+        """One greedy episode per training goal from the maze's start."""
         return greedy_episodes(
             self.agent,
             self.spec,
-            goal_ids,
+            self.train_goal_ids,
             self.config,
             self.posterior,
             self.config.time_limit(self.spec),
         )
 
-    def evaluate(self) -> dict:
+    def measure(self) -> tuple[list, dict]:
+        """Fresh greedy episodes and their performance and interpretability measures."""
         episodes = self.greedy()
         start = self.spec.index(self.spec.starts[0])
+        return episodes, {
+            **performance(episodes, self.spec.distances, start),
+            **interpretability(episodes, self.posterior, self.config.codes),
+        }
+
+    def evaluate(self) -> dict:
         row = {
             "iteration": self.iteration,
             "env_steps": self.iteration * self.config.n_envs,
             "epsilon": self.epsilon(),
-            **performance(episodes, self.spec.distances, start),
-            **interpretability(episodes, self.posterior, self.config.codes),
+            **self.measure()[1],
         }
         for term in ("env", "posterior", "planner"):
             values = [r[term] for r in self._window_returns]
@@ -167,20 +173,18 @@ class GridTraining:
 
     def summary(self) -> dict:
         """Final tables: the numbers ``metrics.json`` reports."""
-        episodes = self.greedy()
+        episodes, measures = self.measure()
         start = self.spec.index(self.spec.starts[0])
-        perf = performance(episodes, self.spec.distances, start)
-        interp = interpretability(episodes, self.posterior, self.config.codes)
         table = contingency(episodes, self.train_goal_ids.tolist(), self.config.codes)
         return {
             "maze": self.spec.name,
             "train_goals": [list(g) for g in self.spec.goals],
             "codes": self.config.codes,
-            "train_win_rate": perf["win_rate"],
-            "median_path_ratio": perf["median_path_ratio"],
-            "single_code_share": perf["single_code_share"],
-            "posterior_accuracy": interp["posterior_accuracy"],
-            "mutual_information_nats": interp["mutual_information_nats"],
+            "train_win_rate": measures["win_rate"],
+            "median_path_ratio": measures["median_path_ratio"],
+            "single_code_share": measures["single_code_share"],
+            "posterior_accuracy": measures["posterior_accuracy"],
+            "mutual_information_nats": measures["mutual_information_nats"],
             "mutual_information_max_nats": float(np.log(self.config.codes)),
             "code_goal_contingency": table.tolist(),
             "per_goal": [
