@@ -28,11 +28,17 @@ def snippets_of(episodes: list[EpisodeRecord], window: int) -> tuple[np.ndarray,
 def interpretability(
     episodes: list[EpisodeRecord], posterior: SnippetPosterior, n_codes: int
 ) -> dict[str, float]:
-    """Posterior accuracy and I(c; xi) ~= H(c) - CE(q), in nats, against its maximum log K."""
+    """Posterior accuracy and I(c; xi) on the snippets of ``episodes`` (tabular posterior)."""
     states, actions, codes = snippets_of(episodes, posterior.window)
     if len(codes) == 0:
+        return information(np.zeros((0, n_codes)), codes, n_codes)
+    return information(posterior.log_probs(posterior.tokens(states, actions)), codes, n_codes)
+
+
+def information(log_q: np.ndarray, codes: np.ndarray, n_codes: int) -> dict[str, float]:
+    """Posterior accuracy and I(c; xi) ~= H(c) - CE(q), in nats, against its maximum log K."""
+    if len(codes) == 0:
         return {"posterior_accuracy": 0.0, "mutual_information_nats": 0.0}
-    log_q = posterior.log_probs(posterior.tokens(states, actions))
     accuracy = float((log_q.argmax(axis=1) == codes).mean())
     freq = np.bincount(codes, minlength=n_codes) / len(codes)
     entropy = float(-(freq[freq > 0] * np.log(freq[freq > 0])).sum())

@@ -22,7 +22,11 @@ __all__ = [
 ]
 
 # Every id works with no argument: each entry point defaults to a built-in world.
-ENV_IDS = {"ihrl/GridMaze-v0": "envs.grid:GridMaze"}
+ENV_IDS = {
+    "ihrl/GridMaze-v0": "envs.grid:GridMaze",
+    "ihrl/PointMaze-v0": "envs.point:PointMaze",
+    "ihrl/PointArena-v0": "envs.point:PointArena",
+}
 
 for env_id, entry_point in ENV_IDS.items():
     if env_id not in registry:

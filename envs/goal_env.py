@@ -75,6 +75,14 @@ class MultiGoalEnv(gym.Env, Generic[GoalT]):
         success = self.is_success(np.asarray(achieved_goal), np.asarray(desired_goal))
         return bool(success) if success.ndim == 0 else success
 
+    def plot_xy(self, achieved_goal) -> np.ndarray:
+        """Picture coordinates (x, y) of achieved goals, for figures and recordings."""
+        return np.asarray(achieved_goal, dtype=np.float64)[..., :2]
+
+    def goal_point(self, goal: Any) -> np.ndarray:
+        """Picture coordinates of a goal from the goal list."""
+        return self.plot_xy(goal)
+
     @staticmethod
     def _key(goal: Any) -> Any:
         arr = np.asarray(goal)

@@ -119,6 +119,20 @@ class GridMaze(MultiGoalEnv[Cell]):
         truncated = self._t >= self.max_episode_steps and not success
         return obs, float(success), success, truncated, {"is_success": success}
 
+    def plot_xy(self, achieved_goal) -> np.ndarray:
+        """(col, row) of encoded cells: the maze picture's x, y."""
+        spec, ag = self.spec_maze, np.asarray(achieved_goal)
+        if self.obs_mode == "coords":
+            h, w = spec.shape
+            rows_cols = ag.reshape(-1, 2) * np.array([max(h - 1, 1), max(w - 1, 1)])
+        else:
+            idx = ag.reshape(-1, spec.n_states).argmax(1) if self.obs_mode == "onehot" else ag
+            rows_cols = np.array(spec.free_cells)[np.asarray(idx).reshape(-1)]
+        return np.asarray(rows_cols, dtype=np.float64)[:, ::-1]
+
+    def goal_point(self, goal: Any) -> np.ndarray:
+        return np.asarray(goal, dtype=np.float64)[::-1]
+
     @property
     def cell(self) -> Cell:
         return self.spec_maze.free_cells[self.state]

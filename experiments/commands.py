@@ -40,6 +40,35 @@ def cmd_train_grid(args: argparse.Namespace) -> None:
     print(train_grid.format_summary(summary, run_dir))
 
 
+NEURAL_WORLDS = {  # sub-command -> (world, default shipped config)
+    "grid-neural": ("grid", "grid_neural_open_4goals"),
+    "point-maze": ("point-maze", "point_maze_4goals"),
+    "point-arena": ("point-arena", "point_arena_4goals"),
+    "hand": ("hand", "hand_4goals"),
+}
+
+
+def cmd_train_neural(args: argparse.Namespace) -> None:
+    from experiments import train_neural
+
+    if args.resume:
+        run_dir = Path(args.resume)
+        training = train_neural.resume(run_dir)
+    else:
+        world, default = NEURAL_WORLDS[args.target]
+        path = config_path(args.config or default)
+        config = build_config(train_neural.NeuralConfig, path, args, fixed={"world": world})
+        run_dir = Path(args.out or f"runs/{args.target}-{config.method}-s{config.seed}")
+        training = train_neural.start(config, run_dir)
+    try:
+        summary = train_neural.run(training, run_dir, progress=not args.no_progress)
+    except KeyboardInterrupt:
+        raise SystemExit(
+            f"interrupted; resume with: ihrl train {args.target} --resume {run_dir}"
+        ) from None
+    print(train_neural.format_summary(summary, run_dir))
+
+
 def train_or_load(args: argparse.Namespace, out: Path):
     """A trained grid run: ``--run DIR`` loads one, otherwise train one into OUT/train."""
     from experiments import train_grid
@@ -76,7 +105,7 @@ def add_commands(sub: argparse._SubParsersAction) -> None:
     from experiments.train_grid import GridConfig
 
     train = sub.add_parser("train", help="train the hierarchy on a world")
-    worlds = train.add_subparsers(dest="world", required=True, metavar="WORLD")
+    worlds = train.add_subparsers(dest="target", required=True, metavar="WORLD")
     grid = worlds.add_parser(
         "grid",
         help="tabular hierarchy on a grid maze",
@@ -88,6 +117,21 @@ def add_commands(sub: argparse._SubParsersAction) -> None:
     grid.add_argument("--no-progress", action="store_true", help="no progress bar")
     add_config_args(grid, GridConfig)
     grid.set_defaults(func=cmd_train_grid)
+
+    from experiments.train_neural import NeuralConfig
+
+    for name, (world, default) in NEURAL_WORLDS.items():
+        neural = worlds.add_parser(
+            name,
+            help=f"neural hierarchy (SB3 worker) on the {world} world",
+            formatter_class=argparse.ArgumentDefaultsHelpFormatter,
+        )
+        neural.add_argument("--config", help=f"shipped config name or TOML file ({default})")
+        neural.add_argument("--out", help=f"run directory (default: runs/{name}-METHOD-sSEED)")
+        neural.add_argument("--resume", metavar="DIR", help="continue the run in DIR")
+        neural.add_argument("--no-progress", action="store_true", help="no progress bar")
+        add_config_args(neural, NeuralConfig, skip=("world",))
+        neural.set_defaults(func=cmd_train_neural)
 
     from experiments.generalize_grid import GeneralizeConfig
 

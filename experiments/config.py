@@ -26,11 +26,24 @@ def parse_cell(text: str) -> list[int]:
     return [r, c]
 
 
-def add_config_args(parser: argparse.ArgumentParser, cls) -> None:
+def parse_point(text: str) -> list[float]:
+    """``"X,Y"`` (or ``"R,C"``) -> ``[X, Y]`` as floats."""
+    try:
+        values = [float(v) for v in text.split(",")]
+    except ValueError:
+        values = []
+    if len(values) != 2:
+        raise argparse.ArgumentTypeError(f"{text!r} is not a point; write it as X,Y (or ROW,COL)")
+    return values
+
+
+def add_config_args(parser: argparse.ArgumentParser, cls, skip: tuple[str, ...] = ()) -> None:
     """One ``--flag`` per dataclass field; defaults stay None so only given flags override."""
     group = parser.add_argument_group(f"{cls.__name__} (override a --config file)")
     hints = typing.get_type_hints(cls)
     for f in dataclasses.fields(cls):
+        if f.name in skip:
+            continue
         flag = "--" + f.name.replace("_", "-")
         kind = hints[f.name]
         default = f.default if f.default is not dataclasses.MISSING else f.default_factory()
@@ -39,8 +52,10 @@ def add_config_args(parser: argparse.ArgumentParser, cls) -> None:
             group.add_argument(flag, action=argparse.BooleanOptionalAction, help=help_text)
         elif typing.get_origin(kind) is list:
             (item,) = typing.get_args(kind)
-            if typing.get_origin(item) is list:  # list of cells
-                group.add_argument(flag, nargs="+", type=parse_cell, metavar="R,C", help=help_text)
+            if typing.get_origin(item) is list:  # list of cells / points
+                (number,) = typing.get_args(item)
+                parse, meta = (parse_cell, "R,C") if number is int else (parse_point, "X,Y")
+                group.add_argument(flag, nargs="+", type=parse, metavar=meta, help=help_text)
             else:
                 group.add_argument(flag, nargs="+", type=item, help=help_text)
         else:
@@ -54,12 +69,25 @@ def _optional_base(kind):
     return kind
 
 
-def build_config(cls: type[C], path: str | Path | None, args: argparse.Namespace | None) -> C:
-    """File values, then command-line values, checked against the dataclass's fields."""
+def build_config(
+    cls: type[C],
+    path: str | Path | None,
+    args: argparse.Namespace | None,
+    fixed: dict[str, Any] | None = None,
+) -> C:
+    """File values, then command-line values, checked against the dataclass's fields.
+
+    ``fixed`` values come from the command itself (``ihrl train point-maze`` fixes the world);
+    a file that says otherwise is an error.
+    """
     values: dict[str, Any] = {}
     names = {f.name for f in dataclasses.fields(cls)}
     if path is not None:
         values.update(read_toml(path, names))
+    for key, value in (fixed or {}).items():
+        if values.get(key, value) != value:
+            raise ConfigError(f"config {str(path)!r} sets {key} = {values[key]!r}, not {value!r}")
+        values[key] = value
     if args is not None:
         values.update({k: v for k, v in vars(args).items() if k in names and v is not None})
     return from_dict(cls, values)

@@ -27,25 +27,37 @@ def draw_maze(ax, spec: MazeSpec) -> None:
 
 
 def draw_paths(ax, spec: MazeSpec, episodes, n_codes: int, title: str) -> None:
-    """Each greedy trajectory as segments coloured by the code that produced each step."""
-    colours = code_colours(n_codes)
+    """Tabular greedy episodes (state ids) on the maze, coloured by code."""
     draw_maze(ax, spec)
     cells = np.array(spec.free_cells)
-    for k, ep in enumerate(episodes):
-        path = cells[[*ep.states, *([ep.goal] if ep.success else [])]]
-        jitter = (k % 5 - 2) * 0.06  # keep overlapping paths apart
-        for t in range(len(path) - 1):
-            (r0, c0), (r1, c1) = path[t], path[t + 1]
-            ax.plot(
-                [c0 + jitter, c1 + jitter],
-                [r0 + jitter, r1 + jitter],
-                color=colours[ep.codes[t]],
-                lw=2.2,
-            )
-        gr, gc = cells[ep.goal]
-        ax.plot(gc, gr, marker="*", ms=12, color="gold", mec="k")
+    paths = [
+        (
+            cells[[*ep.states, *([ep.goal] if ep.success else [])]][:, ::-1],
+            ep.codes,
+            cells[ep.goal][::-1],
+        )
+        for ep in episodes
+    ]
     sr, sc = spec.starts[0]
-    ax.plot(sc, sr, marker="o", ms=9, color="white", mec="k")
+    draw_coloured_paths(ax, paths, n_codes, title, start=(sc, sr))
+
+
+def draw_coloured_paths(ax, paths, n_codes: int, title: str, start=None) -> None:
+    """Each path as segments coloured by the code that produced each step.
+
+    ``paths``: (points (T+1, 2) as plot x, y; codes (T,); goal point) per episode.
+    """
+    colours = code_colours(n_codes)
+    for k, (points, codes, goal) in enumerate(paths):
+        jitter = (k % 5 - 2) * 0.06 if len(paths) > 1 else 0.0  # keep overlapping paths apart
+        pts = np.asarray(points, dtype=float) + jitter
+        codes = np.asarray(codes, dtype=np.int64)
+        switches = np.flatnonzero(np.diff(codes)) + 1
+        for i, j in zip(np.r_[0, switches], np.r_[switches, len(codes)], strict=True):
+            ax.plot(pts[i : j + 1, 0], pts[i : j + 1, 1], color=colours[codes[i]], lw=2.2)
+        ax.plot(*goal, marker="*", ms=12, color="gold", mec="k")
+    if start is not None:
+        ax.plot(*start, marker="o", ms=9, color="white", mec="k")
     handles = [
         plt.Line2D([], [], color=colours[c], lw=3, label=f"code {c}") for c in range(n_codes)
     ]
@@ -53,48 +65,59 @@ def draw_paths(ax, spec: MazeSpec, episodes, n_codes: int, title: str) -> None:
     ax.set_title(title, fontsize=9)
 
 
-def training_figures(training, summary: dict, fig_dir: Path) -> None:
-    fig_dir.mkdir(parents=True, exist_ok=True)
-    hist = training.history
-    x = [row["env_steps"] for row in hist]
+def learning_curves(history: list[dict], n_codes: int, path: Path) -> None:
+    x = [row["env_steps"] for row in history]
     fig, axes = plt.subplots(1, 4, figsize=(16, 3.2))
-    axes[0].plot(x, [r["win_rate"] for r in hist], label="win rate")
-    axes[0].plot(x, [r["single_code_share"] for r in hist], label="single-code share")
+    axes[0].plot(x, [r["win_rate"] for r in history], label="win rate")
+    axes[0].plot(x, [r["single_code_share"] for r in history], label="single-code share")
     axes[0].set_ylim(-0.05, 1.05)
     axes[0].legend(fontsize=7)
-    axes[1].plot(x, [r["median_path_ratio"] or np.nan for r in hist])
-    axes[1].axhline(1.0, color="k", lw=0.6, ls="--")
-    axes[1].set_title("median path / BFS optimum", fontsize=9)
+    if any(r.get("median_path_ratio") is not None for r in history):
+        axes[1].plot(x, [r["median_path_ratio"] or np.nan for r in history])
+        axes[1].axhline(1.0, color="k", lw=0.6, ls="--")
+        axes[1].set_title("median path / BFS optimum", fontsize=9)
+    else:
+        axes[1].plot(x, [r["median_steps_to_goal"] or np.nan for r in history])
+        axes[1].set_title("median steps to a reached goal", fontsize=9)
     for term in ("env", "posterior", "planner"):
-        axes[2].plot(x, [r[f"train_return_{term}"] for r in hist], label=term)
+        axes[2].plot(x, [r[f"train_return_{term}"] for r in history], label=term)
     axes[2].set_title("training return per term (unweighted)", fontsize=9)
     axes[2].legend(fontsize=7)
-    axes[3].plot(x, [r["mutual_information_nats"] for r in hist], label="I(c; xi)")
-    axes[3].axhline(np.log(training.config.codes), color="k", lw=0.6, ls="--", label="log K")
-    axes[3].plot(x, [r["posterior_accuracy"] for r in hist], label="posterior accuracy")
-    axes[3].legend(fontsize=7)
+    mi = [r["mutual_information_nats"] for r in history]
+    if any(v is not None for v in mi):
+        axes[3].plot(x, [np.nan if v is None else v for v in mi], label="I(c; xi)")
+        axes[3].axhline(np.log(n_codes), color="k", lw=0.6, ls="--", label="log K")
+        axes[3].plot(x, [r["posterior_accuracy"] for r in history], label="posterior accuracy")
+        axes[3].legend(fontsize=7)
     for ax in axes:
         ax.set_xlabel("env steps", fontsize=8)
     fig.tight_layout()
-    fig.savefig(fig_dir / "learning_curves.png", dpi=110)
+    fig.savefig(path, dpi=110)
     plt.close(fig)
 
+
+def code_usage(summary: dict, path: Path) -> None:
     table = np.array(summary["code_goal_contingency"], dtype=float)
     share = table / np.maximum(table.sum(axis=1, keepdims=True), 1)
-    fig, ax = plt.subplots(figsize=(1.2 + 0.5 * table.shape[1], 1.0 + 0.4 * table.shape[0]))
+    fig, ax = plt.subplots(figsize=(1.6 + 0.5 * table.shape[1], 1.0 + 0.4 * table.shape[0]))
     im = ax.imshow(share, cmap="viridis", vmin=0, vmax=1)
     ax.set_xticks(range(table.shape[1]), [f"c{c}" for c in range(table.shape[1])], fontsize=7)
-    ax.set_yticks(
-        range(table.shape[0]), [str(tuple(g)) for g in summary["train_goals"]], fontsize=7
-    )
+    labels = [g if isinstance(g, str) else str(tuple(g)) for g in summary["train_goals"]]
+    ax.set_yticks(range(table.shape[0]), labels, fontsize=7)
     ax.set_xlabel("latent code")
     ax.set_ylabel("goal")
     ax.set_title("code usage per goal (share of steps)", fontsize=9)
     fig.colorbar(im, ax=ax, fraction=0.05)
     fig.tight_layout()
-    fig.savefig(fig_dir / "code_usage.png", dpi=110)
+    fig.savefig(path, dpi=110)
     plt.close(fig)
 
+
+def training_figures(training, summary: dict, fig_dir: Path) -> None:
+    """The tabular grid run's learning curves, code usage and greedy paths."""
+    fig_dir.mkdir(parents=True, exist_ok=True)
+    learning_curves(training.history, training.config.codes, fig_dir / "learning_curves.png")
+    code_usage(summary, fig_dir / "code_usage.png")
     fig, ax = plt.subplots(figsize=(6, 5))
     draw_paths(
         ax,
@@ -103,6 +126,42 @@ def training_figures(training, summary: dict, fig_dir: Path) -> None:
         training.config.codes,
         f"greedy paths to the training goals, {training.spec.name}",
     )
+    fig.tight_layout()
+    fig.savefig(fig_dir / "trajectories.png", dpi=110)
+    plt.close(fig)
+
+
+def world_paths(world, episodes: list[dict]) -> tuple[list, tuple | None]:
+    """Neural-run episodes as plot paths in the world's picture coordinates."""
+    paths = [
+        (world.plot_xy(np.asarray(ep["positions"])), ep["codes"], world.goal_point(ep["goal"]))
+        for ep in episodes
+    ]
+    spec = getattr(world, "spec_maze", None)
+    start = None if spec is None else tuple(float(v) for v in spec.starts[0][::-1])
+    return paths, start
+
+
+def neural_figures(training, summary: dict, fig_dir: Path) -> None:
+    """The neural run's learning curves, code usage and greedy paths on its world."""
+    fig_dir.mkdir(parents=True, exist_ok=True)
+    k = training.config.codes
+    learning_curves(training.history, k, fig_dir / "learning_curves.png")
+    code_usage(summary, fig_dir / "code_usage.png")
+    world = training.eval_env.unwrapped
+    fig, ax = plt.subplots(figsize=(6, 5))
+    spec = getattr(world, "spec_maze", None)
+    if spec is not None:
+        draw_maze(ax, spec)
+    else:
+        half = world.arena_half_width
+        ax.add_patch(plt.Rectangle((-half, -half), 2 * half, 2 * half, fill=False, lw=2))
+        ax.set_xlim(-half - 0.02, half + 0.02)
+        ax.set_ylim(-half - 0.02, half + 0.02)
+        ax.set_aspect("equal")
+    paths, start = world_paths(world, training.greedy())
+    title = f"greedy paths to the training goals, {summary['world']} ({summary['method']})"
+    draw_coloured_paths(ax, paths, k, title, start=start)
     fig.tight_layout()
     fig.savefig(fig_dir / "trajectories.png", dpi=110)
     plt.close(fig)

@@ -1,0 +1,458 @@
+"""``ihrl train grid-neural | point-maze | point-arena | hand``: the neural hierarchy with SB3.
+
+One script for every world: an unmodified SB3 worker (DQN for discrete actions, SAC or DDPG
+for continuous ones) learns on the code-conditioned view of the world; a callback trains the
+posterior every few steps and the master at a slower timescale, evaluates greedily every
+``eval_every`` env steps, appends a row to ``metrics.jsonl`` and checkpoints atomically.
+``method = "flat_her"`` trains the goal-conditioned flat baseline (SB3 + HER) on the same world,
+budget and seed instead.
+"""
+
+from __future__ import annotations
+
+import os
+import shutil
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+from stable_baselines3 import DDPG, DQN, SAC, HerReplayBuffer
+from stable_baselines3.common.base_class import BaseAlgorithm
+from stable_baselines3.common.callbacks import BaseCallback
+from stable_baselines3.common.monitor import Monitor
+from stable_baselines3.common.vec_env import DummyVecEnv
+from tqdm import tqdm
+
+from agents.metrics import information
+from agents.neural import (
+    CODE_MODES,
+    POSTERIOR_ARCHS,
+    CodeConditionedEnv,
+    Hierarchy,
+    IntrinsicReplayBuffer,
+    NeuralParams,
+)
+from envs.goal_env import MultiGoalEnv
+from experiments.config import ConfigError, from_dict, to_dict
+from experiments.rundir import append_jsonl, prepare_out_dir, read_json, write_json
+from experiments.worlds import (
+    WORLDS,
+    WorldSettings,
+    goal_label,
+    make_world,
+    optimal_length,
+    reset_options,
+)
+
+ALGOS: dict[str, type[BaseAlgorithm]] = {"dqn": DQN, "sac": SAC, "ddpg": DDPG}
+METHODS = ("ihrl", "flat_her")
+CHECKPOINT_DIR = "checkpoint"
+
+
+@dataclass
+class NeuralConfig(NeuralParams):
+    """Everything one neural run depends on (the hierarchy's parameters are inherited)."""
+
+    world: str = "point-maze"
+    maze: str = ""  # grid / point-maze: built-in name or file ("" = the world's default)
+    train_goals: list[list[float]] = field(default_factory=list)  # cells, or arena (x, y)
+    method: str = "ihrl"  # ihrl | flat_her (goal-conditioned SB3 + HER, no hierarchy)
+    algo: str = "auto"  # auto (dqn for discrete actions, sac otherwise) | dqn | sac | ddpg
+    seed: int = 0
+    steps: int = 100_000  # env steps
+    eval_every: int = 5000
+    max_episode_steps: int = 0  # 0: the world's default
+    learning_rate: float = 3e-4
+    buffer_size: int = 200_000
+    learning_starts: int = 1000
+    batch_size: int = 256
+    gamma: float = 0.99
+    train_freq: int = 1
+    gradient_steps: int = 1
+    net_arch: list[int] = field(default_factory=lambda: [256, 256])
+    exploration_fraction: float = 0.3  # dqn only
+    target_update_interval: int = 500  # dqn only
+    her_goals: int = 4  # flat_her: relabelled goals per transition
+    mass_scale: float = 1.0  # physics transfer: the point mass's mass, damping, actuator gear
+    damping_scale: float = 1.0
+    gear_scale: float = 1.0
+    torch_threads: int = 1  # small networks: one thread is fastest, and two runs share 2 cores
+
+    def validate(self) -> None:
+        checks = {
+            "world": (self.world, WORLDS),
+            "method": (self.method, METHODS),
+            "algo": (self.algo, ("auto", *ALGOS)),
+            "code_mode": (self.code_mode, CODE_MODES),
+            "posterior_arch": (self.posterior_arch, POSTERIOR_ARCHS),
+        }
+        for key, (value, allowed) in checks.items():
+            if value not in allowed:
+                raise ConfigError(f"{key} {value!r} unknown; choose one of {', '.join(allowed)}")
+        for key in ("codes", "window", "steps", "eval_every", "reselect_every", "batch_size"):
+            if getattr(self, key) < 1:
+                raise ConfigError(f"{key} must be >= 1, got {getattr(self, key)}")
+
+    def world_settings(self) -> WorldSettings:
+        physics = {"mass": self.mass_scale, "damping": self.damping_scale, "gear": self.gear_scale}
+        return WorldSettings(
+            self.world, self.maze, self.train_goals, self.max_episode_steps, physics
+        )
+
+
+def algo_name(config: NeuralConfig, env: MultiGoalEnv) -> str:
+    discrete = hasattr(env.action_space, "n")
+    name = config.algo if config.algo != "auto" else ("dqn" if discrete else "sac")
+    if discrete != (name == "dqn"):
+        kind = "discrete" if discrete else "continuous"
+        raise ConfigError(f"algo {name!r} does not fit the {kind} actions of {config.world!r}")
+    return name
+
+
+class NeuralTraining:
+    """One run: the world, the hierarchy, the SB3 worker, the evaluation env and the history."""
+
+    def __init__(self, config: NeuralConfig) -> None:
+        self.config = c = config
+        torch.set_num_threads(c.torch_threads)
+        torch.manual_seed(c.seed)
+        self.world = make_world(c.world_settings())  # fails here on a bad maze / goal / world
+        self.algo = algo_name(c, self.world)
+        self.hierarchy = Hierarchy(self.world, c, seed=c.seed)
+        self.history: list[dict] = []
+        self.wall_clock_s = 0.0
+        self._episodes: list[dict] = []
+        self.vec_env = DummyVecEnv([self._make_train_env])
+        self.vec_env.seed(c.seed)
+        self.model = self._new_model()
+        self.eval_env = self._wrap(make_world(c.world_settings()), explore=False)
+
+    @property
+    def hierarchical(self) -> bool:
+        return self.config.method == "ihrl"
+
+    def _wrap(self, world: MultiGoalEnv, explore: bool):
+        return CodeConditionedEnv(world, self.hierarchy, explore) if self.hierarchical else world
+
+    def _make_train_env(self):
+        return Monitor(self._wrap(make_world(self.config.world_settings()), explore=True))
+
+    def _algo_kwargs(self) -> dict[str, Any]:
+        c = self.config
+        kwargs: dict[str, Any] = {
+            "learning_rate": c.learning_rate,
+            "buffer_size": c.buffer_size,
+            "learning_starts": c.learning_starts,
+            "batch_size": c.batch_size,
+            "gamma": c.gamma,
+            "train_freq": c.train_freq,
+            "gradient_steps": c.gradient_steps,
+            "policy_kwargs": {"net_arch": list(c.net_arch)},
+            "seed": c.seed,
+            "device": "cpu",
+            "verbose": 0,
+        }
+        if self.algo == "dqn":
+            kwargs.update(
+                exploration_fraction=c.exploration_fraction,
+                target_update_interval=c.target_update_interval,
+            )
+        if self.hierarchical:
+            shape = (c.window, self.hierarchy.token_size)
+            kwargs.update(
+                replay_buffer_class=IntrinsicReplayBuffer,
+                replay_buffer_kwargs={"snippet_shape": shape},
+            )
+        else:
+            kwargs.update(
+                replay_buffer_class=HerReplayBuffer,
+                replay_buffer_kwargs={"n_sampled_goal": c.her_goals, "copy_info_dict": True},
+            )
+        return kwargs
+
+    def _new_model(self) -> BaseAlgorithm:
+        model = ALGOS[self.algo]("MultiInputPolicy", self.vec_env, **self._algo_kwargs())
+        self._attach(model)
+        return model
+
+    def _attach(self, model: BaseAlgorithm) -> None:
+        if self.hierarchical:
+            model.replay_buffer.hierarchy = self.hierarchy
+
+    @property
+    def env_steps(self) -> int:
+        return int(self.model.num_timesteps)
+
+    # ----------------------------------------------------------------- evaluation
+    def greedy(self, goals: list | None = None) -> list[dict]:
+        """One deterministic episode per goal (default: the training goals), from the start."""
+        env = self.eval_env
+        world: MultiGoalEnv = env.unwrapped
+        episodes = []
+        for goal in world.train_goals if goals is None else goals:
+            obs, _ = env.reset(options=reset_options(world, goal))
+            positions = [np.asarray(obs["achieved_goal"]).copy()] if not self.hierarchical else []
+            done, length, success = False, 0, False
+            while not done:
+                action, _ = self.model.predict(obs, deterministic=True)
+                obs, _, terminated, truncated, info = env.step(action)
+                length += 1
+                done, success = terminated or truncated, bool(info.get("is_success", terminated))
+                if not self.hierarchical:
+                    positions.append(np.asarray(obs["achieved_goal"]).copy())
+            if self.hierarchical:
+                (ep,) = env.take_episodes()
+            else:
+                ep = {"codes": [0] * length, "snippets": [], "positions": positions}
+            ep.update(goal=world.check_goal(goal), success=success, length=length)
+            ep["optimal_length"] = optimal_length(world, ep["goal"])
+            episodes.append(ep)
+        return episodes
+
+    def measure(self, episodes: list[dict] | None = None) -> dict:
+        episodes = self.greedy() if episodes is None else episodes
+        wins = [ep for ep in episodes if ep["success"]]
+        optimal = [(ep["length"], ep["optimal_length"]) for ep in wins if ep["optimal_length"]]
+        ratios = [length / best for length, best in optimal]
+        row = {
+            "win_rate": len(wins) / len(episodes),
+            "median_path_ratio": float(np.median(ratios)) if ratios else None,
+            "median_steps_to_goal": float(np.median([ep["length"] for ep in wins]))
+            if wins
+            else None,
+            "single_code_share": float(np.mean([len(set(ep["codes"])) == 1 for ep in episodes])),
+        }
+        if self.hierarchical:
+            snippets = np.concatenate([np.stack(ep["snippets"]) for ep in episodes])
+            codes = np.concatenate([np.asarray(ep["codes"]) for ep in episodes])
+            log_q = self.hierarchy.posterior.log_probs(snippets)
+            row.update(information(log_q, codes, self.config.codes))
+        else:
+            row.update(posterior_accuracy=None, mutual_information_nats=None)
+        return row
+
+    def evaluate(self) -> dict:
+        row = {"env_steps": self.env_steps, "master_eps": self.hierarchy.master_eps}
+        row.update(self.measure())
+        eps = self._episodes
+        for term in ("env", "posterior", "planner"):
+            values = [ep.get(term, 0.0) for ep in eps]
+            row[f"train_return_{term}"] = float(np.mean(values)) if values else 0.0
+        row["train_success"] = float(np.mean([ep["success"] for ep in eps])) if eps else 0.0
+        row["train_episodes"] = len(eps)
+        self._episodes = []
+        return row
+
+    def collect_episodes(self) -> None:
+        """Finished training episodes, with their posterior return computed in one batch each."""
+        if not self.hierarchical:
+            for info in self.model.ep_info_buffer:
+                self._episodes.append({"env": info["r"], "success": info["r"] > 0})
+            self.model.ep_info_buffer.clear()
+            return
+        for env in self.vec_env.envs:
+            for ep in _wrapper(env).take_episodes():
+                snippets = np.stack(ep.pop("snippets"))
+                bonus = self.hierarchy.intrinsic_reward(snippets, np.asarray(ep["codes"]))
+                ep["posterior"] = float(bonus.sum())
+                ep.pop("positions")
+                self._episodes.append(ep)
+
+    def summary(self) -> dict:
+        episodes = self.greedy()
+        m = self.measure(episodes)
+        world: MultiGoalEnv = self.eval_env.unwrapped
+        goals = [goal_label(g) for g in world.train_goals]
+        table = np.zeros((len(goals), self.config.codes), dtype=np.int64)
+        for i, ep in enumerate(episodes):
+            np.add.at(table[i], np.asarray(ep["codes"], dtype=np.int64), 1)
+        return {
+            "world": self.config.world,
+            "method": self.config.method,
+            "algo": self.algo,
+            "train_goals": goals,
+            "codes": self.config.codes,
+            "train_win_rate": m["win_rate"],
+            "median_path_ratio": m["median_path_ratio"],
+            "median_steps_to_goal": m["median_steps_to_goal"],
+            "single_code_share": m["single_code_share"],
+            "posterior_accuracy": m["posterior_accuracy"],
+            "mutual_information_nats": m["mutual_information_nats"],
+            "mutual_information_max_nats": float(np.log(self.config.codes)),
+            "code_goal_contingency": table.tolist(),
+            "per_goal": [
+                {
+                    "goal": goals[i],
+                    "success": ep["success"],
+                    "steps": ep["length"],
+                    "optimal_length": ep["optimal_length"],
+                    "codes": sorted(set(ep["codes"])),
+                }
+                for i, ep in enumerate(episodes)
+            ],
+            "env_steps": self.env_steps,
+            "wall_clock_s": self.wall_clock_s,
+        }
+
+    # ----------------------------------------------------------------- checkpoints
+    def save(self, run_dir: Path) -> None:
+        """Write the checkpoint into a fresh directory, then swap it in (never half-written)."""
+        tmp, final, old = (run_dir / f"{CHECKPOINT_DIR}{s}" for s in (".tmp", "", ".old"))
+        shutil.rmtree(tmp, ignore_errors=True)
+        tmp.mkdir(parents=True)
+        self.model.save(tmp / "worker.zip")
+        self.model.save_replay_buffer(tmp / "replay.pkl")
+        state = {
+            "hierarchy": self.hierarchy.state(),
+            "history": self.history,
+            "wall_clock_s": self.wall_clock_s,
+            "episodes": self._episodes,
+        }
+        torch.save(state, tmp / "state.pt")
+        if final.exists():
+            shutil.rmtree(old, ignore_errors=True)
+            os.replace(final, old)
+        os.replace(tmp, final)
+        shutil.rmtree(old, ignore_errors=True)
+
+    def load(self, run_dir: Path) -> None:
+        ckpt = checkpoint_dir(run_dir)
+        state = torch.load(ckpt / "state.pt", weights_only=False)
+        self.hierarchy.load_state(state["hierarchy"])
+        self.history, self.wall_clock_s = state["history"], state["wall_clock_s"]
+        self._episodes = state["episodes"]
+        self.model = ALGOS[self.algo].load(ckpt / "worker.zip", env=self.vec_env, device="cpu")
+        self.model.load_replay_buffer(ckpt / "replay.pkl")
+        self._attach(self.model)
+
+
+def _wrapper(env) -> CodeConditionedEnv:
+    while not isinstance(env, CodeConditionedEnv):
+        env = env.env
+    return env
+
+
+def checkpoint_dir(run_dir: Path) -> Path:
+    """The newest complete checkpoint (an interrupted swap leaves ``checkpoint.old``)."""
+    for name in (CHECKPOINT_DIR, f"{CHECKPOINT_DIR}.old"):
+        if (run_dir / name / "state.pt").is_file():
+            return run_dir / name
+    raise ConfigError(f"no checkpoint in {str(run_dir)!r}; the run saved none yet")
+
+
+class HierarchyCallback(BaseCallback):
+    """Posterior every ``posterior_every`` steps, master every ``master_update_every`` steps,
+    evaluation + checkpoint every ``eval_every`` steps; stops after ``stop_at`` if given."""
+
+    def __init__(self, training: NeuralTraining, run_dir: Path, bar, stop_at: int | None):
+        super().__init__()
+        self.training, self.run_dir, self.bar, self.stop_at = training, run_dir, bar, stop_at
+        self._started = time.perf_counter()
+
+    def _on_step(self) -> bool:
+        tr, c = self.training, self.training.config
+        t = self.num_timesteps
+        if tr.hierarchical:
+            h = tr.hierarchy
+            h.set_progress(t / c.steps)
+            buffer = self.model.replay_buffer
+            if t % c.posterior_every == 0 and buffer.size() >= c.posterior_batch:
+                h.posterior_step(*buffer.recent(c.posterior_recent, c.posterior_batch, h.rng))
+            if t % c.master_update_every == 0:
+                h.master_update()
+        if t % c.eval_every == 0 or t >= c.steps:
+            tr.collect_episodes()
+            tr.wall_clock_s += time.perf_counter() - self._started
+            row = tr.evaluate()
+            tr.history.append(row)
+            append_jsonl(self.run_dir / "metrics.jsonl", row)
+            tr.save(self.run_dir)
+            self._started = time.perf_counter()
+            self.bar.update(t - self.bar.n)
+            self.bar.set_postfix(win=f"{row['win_rate']:.2f}")
+            if self.stop_at is not None and t >= self.stop_at:
+                return False
+        elif t % 1000 == 0:
+            tr.collect_episodes()
+        return True
+
+
+def run(
+    training: NeuralTraining,
+    run_dir: Path,
+    progress: bool = True,
+    stop_at: int | None = None,
+    figures: bool = True,
+) -> dict | None:
+    """Train to ``config.steps``; ``stop_at`` ends early after a checkpoint (an interruption)."""
+    c = training.config
+    remaining = c.steps - training.env_steps
+    if remaining > 0:
+        bar = tqdm(
+            total=c.steps,
+            initial=training.env_steps,
+            disable=not progress,
+            desc=f"train {c.world} {c.method}",
+            unit="step",
+        )
+        callback = HierarchyCallback(training, run_dir, bar, stop_at)
+        training.model.learn(remaining, callback=callback, reset_num_timesteps=False)
+        bar.close()
+        if training.env_steps < c.steps:
+            return None
+    summary = training.summary()
+    write_json(run_dir / "metrics.json", summary)
+    if figures:
+        from experiments import plots
+
+        plots.neural_figures(training, summary, run_dir / "figures")
+    return summary
+
+
+def start(config: NeuralConfig, out: Path) -> NeuralTraining:
+    """Validate everything first, then create the run directory (nothing half-written)."""
+    training = NeuralTraining(config)
+    prepare_out_dir(out)
+    (out / "metrics.jsonl").unlink(missing_ok=True)
+    write_json(out / "config.json", to_dict(config))
+    return training
+
+
+def load_run(run_dir: Path) -> NeuralTraining:
+    """Rebuild a run from its ``config.json`` and load its newest checkpoint."""
+    run_dir = Path(run_dir)
+    if not (run_dir / "config.json").is_file():
+        raise ConfigError(f"{str(run_dir)!r} is not a run directory (no config.json)")
+    config = from_dict(NeuralConfig, read_json(run_dir / "config.json"))
+    checkpoint_dir(run_dir)
+    training = NeuralTraining(config)
+    training.load(run_dir)
+    return training
+
+
+def resume(run_dir: Path) -> NeuralTraining:
+    """Continue from the last checkpoint; metrics rows logged after it are redone."""
+    training = load_run(run_dir)
+    (run_dir / "metrics.jsonl").unlink(missing_ok=True)
+    for row in training.history:
+        append_jsonl(run_dir / "metrics.jsonl", row)
+    return training
+
+
+def format_summary(summary: dict, run_dir: Path) -> str:
+    keys = (
+        "train_win_rate",
+        "median_path_ratio",
+        "median_steps_to_goal",
+        "single_code_share",
+        "posterior_accuracy",
+        "mutual_information_nats",
+        "mutual_information_max_nats",
+        "env_steps",
+        "wall_clock_s",
+    )
+    lines = [f"{k:<30}{summary[k]}" for k in keys]
+    return "\n".join([*lines, f"run directory: {run_dir}"])

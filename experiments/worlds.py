@@ -1,0 +1,92 @@
+"""The worlds the neural hierarchy trains on, by name, and what each knows about itself.
+
+A world is a :class:`~envs.goal_env.MultiGoalEnv` plus what the scripts need around it: the start
+options of an evaluation episode, the shortest path where one is known, and how to draw it.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from envs.goal_env import MultiGoalEnv
+from envs.maze import MazeError
+
+WORLDS = ("grid", "point-maze", "point-arena", "hand")
+DEFAULT_MAZES = {"grid": "open", "point-maze": "u_maze"}
+
+
+@dataclass
+class WorldSettings:
+    """The slice of a config that builds a world."""
+
+    world: str
+    maze: str
+    train_goals: list
+    max_episode_steps: int
+    physics: dict[str, float]
+
+
+def make_world(s: WorldSettings) -> MultiGoalEnv:
+    """The world named ``s.world``; a bad name, maze or goal raises a one-line error."""
+    goals = [tuple(int(v) for v in g) for g in s.train_goals] if s.world != "point-arena" else None
+    steps = s.max_episode_steps or None
+    if s.world == "grid":
+        from envs.grid import GridMaze
+
+        return GridMaze(
+            s.maze or DEFAULT_MAZES["grid"],
+            obs_mode="onehot",
+            max_episode_steps=steps,
+            train_goals=goals,
+        )
+    if s.world == "point-maze":
+        from envs.point import PointMaze
+
+        return PointMaze(
+            s.maze or DEFAULT_MAZES["point-maze"],
+            train_goals=goals,
+            max_episode_steps=steps,
+            physics=s.physics,
+        )
+    if s.world == "point-arena":
+        from envs.point import PointArena
+
+        return PointArena(
+            train_goals=[list(g) for g in s.train_goals] or None,
+            max_episode_steps=steps or 200,
+            physics=s.physics,
+        )
+    if s.world == "hand":
+        from envs.hand import HandReach
+
+        return HandReach(max_episode_steps=steps or 50)
+    raise MazeError(f"unknown world {s.world!r}; choose one of {', '.join(WORLDS)}")
+
+
+def reset_options(env: MultiGoalEnv, goal: Any) -> dict:
+    """Evaluation episodes start where training episodes do: the world's (first) start."""
+    options: dict = {"goal": goal}
+    spec = getattr(env, "spec_maze", None)
+    if spec is not None:
+        options["start"] = spec.starts[0]
+    return options
+
+
+def optimal_length(env: MultiGoalEnv, goal: Any) -> int | None:
+    """BFS steps from the start to ``goal`` on the grid; None where no shortest path is known."""
+    from envs.grid import GridMaze
+
+    if not isinstance(env, GridMaze):
+        return None
+    spec = env.spec_maze
+    return int(spec.distances[spec.index(spec.starts[0]), spec.index(goal)])
+
+
+def goal_label(goal: Any) -> str:
+    arr = np.asarray(goal, dtype=float).reshape(-1)
+    if np.all(arr == np.round(arr)):
+        return str(tuple(int(v) for v in arr))
+    return "(" + ", ".join(f"{v:.2f}" for v in arr) + ")"

@@ -1,0 +1,119 @@
+"""The neural hierarchy's parts: code-conditioned view, sample-time intrinsic reward, posterior."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import torch
+from gymnasium.utils.env_checker import check_env
+from stable_baselines3.common.vec_env import DummyVecEnv
+
+from agents.neural import (
+    CodeConditionedEnv,
+    FeaturePosterior,
+    Hierarchy,
+    IntrinsicReplayBuffer,
+    NeuralParams,
+)
+from agents.rewards import posterior_reward
+from envs.grid import GridMaze
+from envs.point import PointArena
+
+
+def arena_hierarchy(**overrides) -> tuple[PointArena, Hierarchy]:
+    world = PointArena(max_episode_steps=30)
+    return world, Hierarchy(world, NeuralParams(**overrides), seed=0)
+
+
+def test_code_is_in_the_worker_observation_and_wrapper_passes_check_env():
+    world, h = arena_hierarchy(codes=3)
+    env = CodeConditionedEnv(world, h)
+    check_env(env, skip_render_check=True)
+    obs, _ = env.reset(seed=0, options={"code": 2})
+    assert obs["code"] == 2 and set(obs) == {"observation", "code"}
+    obs, _, _, _, info = env.step(env.action_space.sample())
+    assert obs["code"] == 2 and info["code"] == 2
+    assert info["snippet"].shape == (1, h.token_size)
+
+
+def test_worker_goal_switch_adds_the_goal_key():
+    world, h = arena_hierarchy(worker_goal=True)
+    obs, _ = CodeConditionedEnv(world, h).reset(seed=0)
+    np.testing.assert_allclose(obs["desired_goal"], world.goal)
+
+
+def test_reselect_mode_charges_the_planner_term_exactly_on_switches():
+    world = GridMaze("open", obs_mode="onehot", max_episode_steps=40)
+    params = NeuralParams(codes=4, code_mode="reselect", reselect_every=2, lam=0.5, window=3)
+    h = Hierarchy(world, params, seed=1)  # master_eps = 1: random codes, so switches happen
+    env = CodeConditionedEnv(world, h)
+    env.reset(seed=0)
+    previous, switches = None, 0
+    for _ in range(39):
+        _, reward, term, trunc, info = env.step(int(env.np_random.integers(4)))
+        switched = previous is not None and info["code"] != previous
+        switches += switched
+        assert reward == pytest.approx(info["env_reward"] - 0.5 * switched)
+        previous = info["code"]
+        if term or trunc:
+            break
+    assert switches > 0
+
+
+def fill_buffer(h: Hierarchy, env: CodeConditionedEnv, n: int) -> IntrinsicReplayBuffer:
+    vec = DummyVecEnv([lambda: env])
+    buffer = IntrinsicReplayBuffer(
+        64, vec.observation_space, vec.action_space, snippet_shape=(1, h.token_size)
+    )
+    buffer.hierarchy = h
+    obs = vec.reset()
+    for _ in range(n):
+        action = np.array([vec.action_space.sample()])
+        next_obs, reward, done, infos = vec.step(action)
+        buffer.add(obs, next_obs, action, reward, done, infos)
+        obs = next_obs
+    return buffer
+
+
+def test_intrinsic_reward_is_computed_at_sample_time_from_the_current_posterior():
+    world, h = arena_hierarchy(codes=4, beta=0.5)
+    buffer = fill_buffer(h, CodeConditionedEnv(world, h), 50)
+
+    def sample():
+        np.random.seed(3)  # SB3 draws rows and envs from numpy's global RNG
+        return buffer.sample(32).rewards.view(-1).numpy().astype(np.float64)
+
+    before = sample()
+    np.random.seed(3)
+    rows = np.random.randint(0, buffer.size(), size=32)
+    expected = buffer.base_rewards[rows, 0] + 0.5 * posterior_reward(
+        h.posterior.log_probs(buffer.snippets[rows, 0])[np.arange(32), buffer.codes[rows, 0]], 4
+    )
+    np.testing.assert_allclose(before, expected, rtol=1e-5, atol=1e-6)
+    with torch.no_grad():
+        for p in h.posterior.parameters():
+            p.add_(torch.randn_like(p))
+    after = sample()
+    assert not np.allclose(before, after), "the posterior changed but the rewards did not"
+
+
+@pytest.mark.parametrize("arch", ["mlp", "conv", "gru"])
+def test_posterior_learns_to_tell_two_codes_apart(arch):
+    """Code 0 pushes +x, code 1 pushes -x: any posterior architecture must separate them."""
+    rng = np.random.default_rng(0)
+    torch.manual_seed(0)
+    n, window, token = 512, 4, 5
+    codes = rng.integers(2, size=n)
+    snippets = rng.normal(0, 0.3, size=(n, window, token)).astype(np.float32)
+    snippets[:, :, 2] += np.where(codes == 1, -1.0, 1.0)[:, None]  # the action's x
+    post = FeaturePosterior(token, window, 2, arch, hidden=32)
+    opt = torch.optim.Adam(post.parameters(), lr=1e-2)
+    for _ in range(150):
+        loss = torch.nn.functional.cross_entropy(
+            post(torch.as_tensor(snippets)), torch.as_tensor(codes)
+        )
+        opt.zero_grad()
+        loss.backward()
+        opt.step()
+    accuracy = (post.log_probs(snippets).argmax(1) == codes).mean()
+    assert accuracy > 0.95

@@ -1,0 +1,80 @@
+"""MuJoCo point-mass worlds: env contract, goal placement, physics scaling, bad input."""
+
+from __future__ import annotations
+
+import gymnasium as gym
+import numpy as np
+import pytest
+from gymnasium.utils.env_checker import check_env
+
+import envs
+from envs.maze import MazeError, load_maze
+from envs.point import PointArena, PointMaze
+
+
+@pytest.mark.parametrize("env_id", ["ihrl/PointMaze-v0", "ihrl/PointArena-v0"])
+def test_registered_worlds_make_with_no_arguments_and_pass_check_env(env_id):
+    assert env_id in envs.ENV_IDS
+    env = gym.make(env_id)
+    check_env(env.unwrapped, skip_render_check=True)
+
+
+def test_goal_set_at_reset_lands_on_the_cell_centre_and_start_has_no_noise():
+    spec = load_maze("u_maze")
+    env = PointMaze("u_maze", train_goals=[(1, 3), (3, 1)])
+    for goal in [(3, 3), (1, 2), (2, 3)]:
+        obs, _ = env.reset(seed=1, options={"goal": goal})
+        np.testing.assert_allclose(obs["desired_goal"], spec.cell_to_xy(goal))
+        np.testing.assert_allclose(obs["achieved_goal"], spec.cell_to_xy(spec.starts[0]))
+    assert sorted(env.heldout_goals) == [(1, 2), (2, 3), (3, 2), (3, 3)]
+
+
+def test_point_maze_reward_is_batched_and_terminates_on_success():
+    env = PointMaze("u_maze")
+    ag = np.array([[0.0, 0.0], [1.0, 1.0]])
+    dg = np.array([[0.1, 0.0], [-1.0, 1.0]])
+    np.testing.assert_array_equal(env.compute_reward(ag, dg, {}), [1.0, 0.0])
+
+
+def test_arena_goals_ring_and_split():
+    env = PointArena()
+    assert len(env.goals) == 8 and len(env.train_goals) == 4 and len(env.heldout_goals) == 4
+    np.testing.assert_allclose([np.linalg.norm(g) for g in env.goals], 0.2)
+    obs, _ = env.reset(seed=0, options={"goal": env.heldout_goals[1]})
+    np.testing.assert_allclose(obs["desired_goal"], env.heldout_goals[1])
+    np.testing.assert_allclose(obs["achieved_goal"], [0.0, 0.0])
+
+
+def test_arena_moves_towards_the_pushed_direction():
+    env = PointArena()
+    env.reset(seed=0)
+    for _ in range(30):
+        obs, *_ = env.step(np.array([1.0, 0.0], dtype=np.float32))
+    assert obs["achieved_goal"][0] > 0.02 and abs(obs["achieved_goal"][1]) < 1e-6
+
+
+def test_heavier_point_mass_moves_less():
+    def distance(mass: float) -> float:
+        env = PointArena(physics={"mass": mass})
+        env.reset(seed=0)
+        for _ in range(20):
+            obs, *_ = env.step(np.array([1.0, 0.0], dtype=np.float32))
+        return float(obs["achieved_goal"][0])
+
+    assert distance(3.0) < 0.6 * distance(1.0)
+
+
+@pytest.mark.parametrize(
+    ("make", "match"),
+    [
+        (lambda: PointArena(train_goals=[[0.5, 0.0]]), "outside the arena"),
+        (lambda: PointArena(train_goals=[[np.nan, 0.0]]), "finite"),
+        (lambda: PointMaze("u_maze", train_goals=[(2, 1)]), "wall"),
+        (lambda: PointMaze("u_maze", train_goals=[(1, 1)]), "start"),
+        (lambda: PointArena(physics={"mass": -1.0}), "positive"),
+    ],
+)
+def test_bad_goals_and_physics_raise_one_line_errors(make, match):
+    with pytest.raises(MazeError, match=match) as info:
+        make()
+    assert "\n" not in str(info.value)
