@@ -69,6 +69,27 @@ def cmd_train_neural(args: argparse.Namespace) -> None:
     print(train_neural.format_summary(summary, run_dir))
 
 
+def cmd_generalize_neural(args: argparse.Namespace) -> None:
+    from experiments import generalize_neural as gn
+
+    config = build_config(gn.AdaptConfig, None, args)
+    result = gn.run(Path(args.run), config, args.out)
+    print(gn.format_table(result))
+
+
+def cmd_sweep(args: argparse.Namespace) -> None:
+    from experiments import sweep
+
+    config_path(args.config)
+    sweep.run(
+        args.config,
+        Path(args.out or f"runs/sweep-{args.config}"),
+        seeds=args.seeds,
+        methods=tuple(args.methods),
+        adapt_steps=args.adapt_steps,
+    )
+
+
 def train_or_load(args: argparse.Namespace, out: Path):
     """A trained grid run: ``--run DIR`` loads one, otherwise train one into OUT/train."""
     from experiments import train_grid
@@ -149,6 +170,31 @@ def add_commands(sub: argparse._SubParsersAction) -> None:
     add_config_args(ggrid, GeneralizeConfig)
     add_config_args(ggrid, GridConfig)
     ggrid.set_defaults(func=cmd_generalize_grid)
+
+    from experiments.generalize_neural import AdaptConfig
+
+    for name, (world, _) in NEURAL_WORLDS.items():
+        gneural = gen_worlds.add_parser(
+            name,
+            help=f"adapt a trained {world} run to its held-out goals",
+            formatter_class=argparse.ArgumentDefaultsHelpFormatter,
+        )
+        gneural.add_argument("--run", metavar="DIR", required=True, help="a finished run")
+        gneural.add_argument("--out", help="output directory (default: RUN/generalize)")
+        add_config_args(gneural, AdaptConfig)
+        gneural.set_defaults(func=cmd_generalize_neural)
+
+    sw = sub.add_parser(
+        "sweep",
+        help="a neural config over seeds and methods, with held-out adaptation",
+        formatter_class=argparse.ArgumentDefaultsHelpFormatter,
+    )
+    sw.add_argument("config", help="shipped config name or TOML file")
+    sw.add_argument("--seeds", type=int, default=3)
+    sw.add_argument("--methods", nargs="+", default=["ihrl", "flat_her"])
+    sw.add_argument("--adapt-steps", type=int, default=10_000, help="0: no adaptation")
+    sw.add_argument("--out", help="output directory (default: runs/sweep-CONFIG)")
+    sw.set_defaults(func=cmd_sweep)
 
     rep = sub.add_parser(
         "reproduce",

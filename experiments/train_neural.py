@@ -13,6 +13,7 @@ from __future__ import annotations
 import os
 import shutil
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -95,6 +96,10 @@ class NeuralConfig(NeuralParams):
         for key in ("codes", "window", "steps", "eval_every", "reselect_every", "batch_size"):
             if getattr(self, key) < 1:
                 raise ConfigError(f"{key} must be >= 1, got {getattr(self, key)}")
+        if self.steps % self.eval_every:
+            raise ConfigError(
+                f"steps ({self.steps}) must be a multiple of eval_every ({self.eval_every})"
+            )
 
     def world_settings(self) -> WorldSettings:
         physics = {"mass": self.mass_scale, "damping": self.damping_scale, "gear": self.gear_scale}
@@ -345,38 +350,36 @@ def checkpoint_dir(run_dir: Path) -> Path:
 
 class HierarchyCallback(BaseCallback):
     """Posterior every ``posterior_every`` steps, master every ``master_update_every`` steps,
-    evaluation + checkpoint every ``eval_every`` steps; stops after ``stop_at`` if given."""
+    and ``on_eval(steps)`` every ``eval_every`` steps (training stops when it returns False).
+    ``decay_master`` decays the master's exploration over ``config.steps``."""
 
-    def __init__(self, training: NeuralTraining, run_dir: Path, bar, stop_at: int | None):
+    def __init__(
+        self,
+        training: NeuralTraining,
+        eval_every: int,
+        on_eval: Callable[[int], bool],
+        decay_master: bool = True,
+    ) -> None:
         super().__init__()
-        self.training, self.run_dir, self.bar, self.stop_at = training, run_dir, bar, stop_at
-        self._started = time.perf_counter()
+        self.training, self.eval_every, self.on_eval = training, eval_every, on_eval
+        self.decay_master = decay_master
 
     def _on_step(self) -> bool:
         tr, c = self.training, self.training.config
         t = self.num_timesteps
         if tr.hierarchical:
             h = tr.hierarchy
-            h.set_progress(t / c.steps)
+            if self.decay_master:
+                h.set_progress(t / c.steps)
             buffer = self.model.replay_buffer
             if t % c.posterior_every == 0 and buffer.size() >= c.posterior_batch:
                 h.posterior_step(*buffer.recent(c.posterior_recent, c.posterior_batch, h.rng))
             if t % c.master_update_every == 0:
                 h.master_update()
-        if t % c.eval_every == 0 or t >= c.steps:
+        if t % 1000 == 0:
             tr.collect_episodes()
-            tr.wall_clock_s += time.perf_counter() - self._started
-            row = tr.evaluate()
-            tr.history.append(row)
-            append_jsonl(self.run_dir / "metrics.jsonl", row)
-            tr.save(self.run_dir)
-            self._started = time.perf_counter()
-            self.bar.update(t - self.bar.n)
-            self.bar.set_postfix(win=f"{row['win_rate']:.2f}")
-            if self.stop_at is not None and t >= self.stop_at:
-                return False
-        elif t % 1000 == 0:
-            tr.collect_episodes()
+        if t % self.eval_every == 0:
+            return self.on_eval(t)
         return True
 
 
@@ -398,11 +401,27 @@ def run(
             desc=f"train {c.world} {c.method}",
             unit="step",
         )
-        callback = HierarchyCallback(training, run_dir, bar, stop_at)
+        started = time.perf_counter()
+
+        def on_eval(t: int) -> bool:
+            nonlocal started
+            training.collect_episodes()
+            training.wall_clock_s += time.perf_counter() - started
+            row = training.evaluate()
+            training.history.append(row)
+            append_jsonl(run_dir / "metrics.jsonl", row)
+            training.save(run_dir)
+            started = time.perf_counter()
+            bar.update(t - bar.n)
+            bar.set_postfix(win=f"{row['win_rate']:.2f}")
+            return stop_at is None or t < stop_at
+
+        callback = HierarchyCallback(training, min(c.eval_every, c.steps), on_eval)
         training.model.learn(remaining, callback=callback, reset_num_timesteps=False)
         bar.close()
         if training.env_steps < c.steps:
             return None
+        training.save(run_dir)  # SB3 takes one more gradient step after the last callback
     summary = training.summary()
     write_json(run_dir / "metrics.json", summary)
     if figures:

@@ -1,0 +1,125 @@
+"""Smoke runs of the neural training scripts: run directory, resume, save -> load, bad input."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+import torch
+
+from experiments import train_neural
+from experiments.cli import main
+from experiments.config import from_dict
+
+TINY = [
+    "--steps",
+    "1000",
+    "--eval-every",
+    "500",
+    "--learning-starts",
+    "200",
+    "--net-arch",
+    "32",
+    "32",
+    "--batch-size",
+    "64",
+    "--max-episode-steps",
+    "60",
+    "--no-progress",
+]
+WORLD_ARGS = {
+    "point-maze": ["--train-goals", "1,3", "3,1", "--codes", "2"],
+    "point-arena": ["--codes", "2"],
+    "grid-neural": ["--codes", "2", "--maze", "u_maze", "--train-goals", "1,3", "3,1"],
+}
+
+
+@pytest.mark.parametrize("world", list(WORLD_ARGS))
+def test_smoke_run_writes_a_complete_run_directory(tmp_path, world):
+    out = tmp_path / world
+    assert main(["train", world, *TINY, *WORLD_ARGS[world], "--out", str(out)]) == 0
+    for name in ("config.json", "metrics.jsonl", "metrics.json"):
+        assert (out / name).is_file(), name
+    for name in ("worker.zip", "replay.pkl", "state.pt"):
+        assert (out / "checkpoint" / name).is_file(), name
+    for name in ("learning_curves.png", "code_usage.png", "trajectories.png"):
+        assert (out / "figures" / name).stat().st_size > 0, name
+    rows = [json.loads(line) for line in (out / "metrics.jsonl").read_text().splitlines()]
+    assert [r["env_steps"] for r in rows] == [500, 1000]
+    summary = json.loads((out / "metrics.json").read_text())
+    n_goals = 4 if world == "point-arena" else 2  # the arena's default: 4 ring goals train
+    assert summary["env_steps"] == 1000 and len(summary["per_goal"]) == n_goals
+    assert summary["mutual_information_max_nats"] == pytest.approx(np.log(2))
+
+
+def tiny_config(**overrides) -> train_neural.NeuralConfig:
+    values = {
+        "world": "point-arena",
+        "codes": 2,
+        "steps": 1000,
+        "eval_every": 500,
+        "learning_starts": 200,
+        "net_arch": [32, 32],
+        "batch_size": 64,
+        "max_episode_steps": 60,
+    }
+    return from_dict(train_neural.NeuralConfig, {**values, **overrides})
+
+
+def test_interrupted_run_resumes_from_its_checkpoint(tmp_path):
+    training = train_neural.start(tiny_config(), tmp_path)
+    assert train_neural.run(training, tmp_path, progress=False, stop_at=500) is None
+    resumed = train_neural.resume(tmp_path)
+    assert resumed.env_steps == 500 and len(resumed.history) == 1
+    summary = train_neural.run(resumed, tmp_path, progress=False, figures=False)
+    assert summary["env_steps"] == 1000
+    lines = (tmp_path / "metrics.jsonl").read_text().splitlines()
+    assert [json.loads(line)["env_steps"] for line in lines] == [500, 1000]
+
+
+def test_save_then_load_gives_identical_actions_and_codes(tmp_path):
+    training = train_neural.start(tiny_config(), tmp_path)
+    train_neural.run(training, tmp_path, progress=False, figures=False)
+    loaded = train_neural.load_run(tmp_path)
+    rng = np.random.default_rng(0)
+    obs = {
+        "observation": rng.uniform(-0.3, 0.3, size=(16, 4)),
+        "code": rng.integers(2, size=16),
+    }
+    a, _ = training.model.predict(obs, deterministic=True)
+    b, _ = loaded.model.predict(obs, deterministic=True)
+    np.testing.assert_array_equal(a, b)
+    x = torch.randn(8, 6)
+    torch.testing.assert_close(training.hierarchy.master(x), loaded.hierarchy.master(x))
+    snippets = rng.normal(size=(8, 1, training.hierarchy.token_size))
+    np.testing.assert_array_equal(
+        training.hierarchy.posterior.log_probs(snippets),
+        loaded.hierarchy.posterior.log_probs(snippets),
+    )
+    assert [ep["codes"] for ep in training.greedy()] == [ep["codes"] for ep in loaded.greedy()]
+
+
+@pytest.mark.parametrize(
+    ("argv", "message"),
+    [
+        (["point-arena", "--train-goals", "0.5,0"], "outside the arena"),
+        (["point-maze", "--train-goals", "2,1"], "wall"),
+        (["point-maze", "--algo", "ppo"], "algo 'ppo' unknown"),
+        (["point-maze", "--algo", "dqn"], "does not fit"),
+        (["point-arena", "--codes", "0"], "codes must be >= 1"),
+        (["point-arena", "--posterior-arch", "lstm"], "posterior_arch"),
+        (["point-arena", "--steps", "1500"], "multiple of eval_every"),
+    ],
+)
+def test_bad_input_is_one_line_exit_2_and_writes_nothing(tmp_path, capsys, argv, message):
+    out = tmp_path / "run"
+    assert main(["train", *argv, "--out", str(out), "--no-progress"]) == 2
+    err = capsys.readouterr().err.strip()
+    assert message in err and "\n" not in err
+    assert not out.exists()
+
+
+def test_resume_of_a_directory_that_is_not_a_run_fails_cleanly(tmp_path, capsys):
+    assert main(["train", "point-maze", "--resume", str(tmp_path)]) == 2
+    assert "not a run directory" in capsys.readouterr().err
