@@ -25,9 +25,21 @@ def cmd_mazes(args: argparse.Namespace) -> None:
 
 
 def cmd_bench(args: argparse.Namespace) -> None:
-    from experiments import bench_grid
+    if args.world == "grid":
+        from experiments import bench_grid
 
-    bench_grid.run(Path(args.out), maze=args.maze)
+        bench_grid.run(Path(args.out), maze=args.maze or "four_rooms")
+    else:
+        from experiments import bench_point
+
+        bench_point.run(Path(args.out), maze=args.maze or "u_maze")
+
+
+def cmd_record(args: argparse.Namespace) -> None:
+    from experiments import record
+
+    path = record.record(Path(args.run_dir), args.out, args.episodes, args.spawn)
+    print(f"written {path} ({args.episodes} episodes); open it with: rerun {path}")
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -41,10 +53,21 @@ def build_parser() -> argparse.ArgumentParser:
     mazes.set_defaults(func=cmd_mazes)
 
     bench = sub.add_parser("bench", help="speed benchmarks, written to JSON")
-    bench.add_argument("world", choices=["grid"])
-    bench.add_argument("--maze", default="four_rooms")
+    bench.add_argument("world", choices=["grid", "point-maze"])
+    bench.add_argument("--maze", help="maze to step (default: four_rooms / u_maze)")
     bench.add_argument("--out", default="runs/bench")
     bench.set_defaults(func=cmd_bench)
+
+    rec = sub.add_parser(
+        "record",
+        help="roll out a trained run and write a rerun recording (.rrd)",
+        formatter_class=argparse.ArgumentDefaultsHelpFormatter,
+    )
+    rec.add_argument("run_dir", help="a run directory (any world, tabular or neural)")
+    rec.add_argument("--out", help="the .rrd file (default: RUN_DIR/trajectories.rrd)")
+    rec.add_argument("--episodes", type=int, default=20, help="greedy episodes to record")
+    rec.add_argument("--spawn", action="store_true", help="open the rerun viewer afterwards")
+    rec.set_defaults(func=cmd_record)
 
     from experiments import commands
 

@@ -1,0 +1,123 @@
+"""Point-maze speed: what the hierarchy's env side and buffer cost over the raw PointMaze.
+
+Every entry runs in the same process, one after the other, with random actions, so the ratios
+compare like with like: raw gymnasium-robotics ``PointMazeEnv``; our :class:`PointMaze`; the
+full env side of a hierarchy run (``DummyVecEnv(Monitor(CodeConditionedEnv(PointMaze)))``
+plus ``IntrinsicReplayBuffer.add``) against the flat baseline's env side (the same without the
+code wrapper, into SB3's plain ``DictReplayBuffer``); and SAC gradient updates per second.
+"""
+
+from __future__ import annotations
+
+import json
+import platform
+import time
+from pathlib import Path
+
+import numpy as np
+import torch
+from stable_baselines3 import SAC
+from stable_baselines3.common.buffers import DictReplayBuffer
+from stable_baselines3.common.monitor import Monitor
+from stable_baselines3.common.vec_env import DummyVecEnv
+
+from agents.neural import CodeConditionedEnv, Hierarchy, IntrinsicReplayBuffer, NeuralParams
+from envs.point import PointMaze
+
+
+def raw_point_maze(maze: str):
+    from gymnasium_robotics.envs.maze.point_maze import PointMazeEnv
+
+    from envs.maze import load_maze
+
+    return PointMazeEnv(maze_map=load_maze(maze).to_maze_map(), continuing_task=False)
+
+
+def bench_env(env, steps: int, seed: int) -> float:
+    """Random actions through the gymnasium API (continuous actions drawn up front)."""
+    env.reset(seed=seed)
+    actions = np.random.default_rng(seed).uniform(-1, 1, size=(steps, 2)).astype(np.float32)
+    start = time.perf_counter()
+    for a in actions:
+        _, _, terminated, truncated, _ = env.step(a)
+        if terminated or truncated:
+            env.reset()
+    return steps / (time.perf_counter() - start)
+
+
+def bench_env_side(maze: str, hierarchical: bool, steps: int, seed: int) -> float:
+    """Vectorised env stepping plus the replay-buffer write, as SB3's collection loop does."""
+    world = PointMaze(maze)
+    if hierarchical:
+        h = Hierarchy(world, NeuralParams(codes=4), seed=seed)
+        env = CodeConditionedEnv(world, h)
+        vec = DummyVecEnv([lambda: Monitor(env)])
+        buffer = IntrinsicReplayBuffer(
+            steps, vec.observation_space, vec.action_space, snippet_shape=(1, h.token_size)
+        )
+    else:
+        vec = DummyVecEnv([lambda: Monitor(world)])
+        buffer = DictReplayBuffer(steps, vec.observation_space, vec.action_space)
+    vec.seed(seed)
+    obs = vec.reset()
+    actions = np.random.default_rng(seed).uniform(-1, 1, size=(steps, 1, 2)).astype(np.float32)
+    start = time.perf_counter()
+    for a in actions:
+        next_obs, reward, done, infos = vec.step(a)
+        buffer.add(obs, next_obs, a, reward, done, infos)
+        obs = next_obs
+    return steps / (time.perf_counter() - start)
+
+
+def bench_sac_updates(net_arch: list[int], batch_size: int, updates: int, seed: int) -> float:
+    model = SAC(
+        "MultiInputPolicy",
+        PointMaze("u_maze"),
+        batch_size=batch_size,
+        learning_starts=0,
+        policy_kwargs={"net_arch": net_arch},
+        seed=seed,
+        device="cpu",
+    )
+    model.learn(batch_size)  # fill the buffer with a first batch
+    start = time.perf_counter()
+    model.train(gradient_steps=updates, batch_size=batch_size)
+    return updates / (time.perf_counter() - start)
+
+
+def run(out: Path, maze: str = "u_maze", seed: int = 0) -> dict:
+    """Best of three repeats per env entry (the least disturbed measurement)."""
+    torch.set_num_threads(1)
+    steps = 20_000
+    rates = {
+        "raw_gymnasium_robotics": max(bench_env(raw_point_maze(maze), steps, seed) for _ in "123"),
+        "ihrl_point_maze": max(bench_env(PointMaze(maze), steps, seed) for _ in "123"),
+        "flat_env_side": max(bench_env_side(maze, False, steps, seed) for _ in "123"),
+        "hierarchy_env_side": max(bench_env_side(maze, True, steps, seed) for _ in "123"),
+    }
+    updates = {
+        f"sac_{'x'.join(map(str, arch))}_batch{bs}": bench_sac_updates(arch, bs, 300, seed)
+        for arch, bs in (([256, 256], 256), ([64, 64], 128))
+    }
+    report = {
+        "maze": maze,
+        "env_steps_per_second": rates,
+        "sac_updates_per_second": updates,
+        "ratios": {
+            "ihrl_point_maze_over_raw": rates["ihrl_point_maze"] / rates["raw_gymnasium_robotics"],
+            "hierarchy_env_side_over_raw": rates["hierarchy_env_side"]
+            / rates["raw_gymnasium_robotics"],
+            "hierarchy_env_side_over_flat_env_side": rates["hierarchy_env_side"]
+            / rates["flat_env_side"],
+        },
+        "machine": {"python": platform.python_version(), "torch_threads": 1},
+    }
+    out.mkdir(parents=True, exist_ok=True)
+    (out / "bench_point.json").write_text(json.dumps(report, indent=2))
+    print(f"{'entry':<28}{'per second':>14}")
+    for name, rate in {**rates, **updates}.items():
+        print(f"{name:<28}{rate:>14,.0f}")
+    for name, ratio in report["ratios"].items():
+        print(f"{name:<40}{ratio:>8.3f}x")
+    print(f"written {out / 'bench_point.json'}")
+    return report

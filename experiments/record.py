@@ -1,0 +1,343 @@
+"""``ihrl record RUN_DIR``: roll out a trained hierarchy and write a rerun recording (.rrd).
+
+What a recording holds, on the timelines ``episode`` and ``step``:
+
+* ``world/...``: the walls (grid and point maze) or the arena, training and held-out goals as
+  labelled points (static);
+* ``trajectories/epNNN``: each episode as line strips, one strip per run of one code, with
+  ``class_ids`` = that code (one static ``AnnotationContext`` gives every code a colour and a
+  label); ``trajectories/epNNN/switches`` marks the code switches;
+* ``codes/code_K/epNNN``: the same strips filed per code, for the per-code views;
+* ``agent``: the current position; ``posterior/code_K``: the posterior's belief q(K | xi);
+  ``reward/env|posterior|planner``: each reward term, per step.
+
+The blueprint lays out the map, the time series, and one tab per code. The file is written to a
+temporary sibling and renamed at the end: an interrupted or failed recording leaves nothing.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import shutil
+import subprocess
+import tempfile
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import rerun as rr
+import rerun.blueprint as rrb
+
+from agents.rewards import posterior_reward
+from experiments.config import ConfigError
+from experiments.plots import code_colours
+
+
+@dataclass
+class RecordedEpisode:
+    """One greedy episode in the world's picture coordinates."""
+
+    points: np.ndarray  # (T + 1, 2)
+    codes: np.ndarray  # (T,)
+    log_q: np.ndarray | None  # (T, K) posterior log-beliefs, None for a flat run
+    env_reward: np.ndarray  # (T,)
+    goal: np.ndarray  # (2,)
+    goal_label: str
+    success: bool
+
+
+@dataclass
+class WorldPicture:
+    """The static part: walls as boxes (maze worlds) or an outline (arena), and the goals."""
+
+    wall_centers: np.ndarray | None
+    outline: np.ndarray | None
+    train_goals: list[tuple[np.ndarray, str]]
+    heldout_goals: list[tuple[np.ndarray, str]]
+    flip_y: bool  # the arena's y points up; rerun's 2-D views point down
+
+
+# --------------------------------------------------------------------- loading runs
+def run_kind(run_dir: Path) -> str:
+    """``"grid"`` (tabular), ``"neural"``, or a one-line error naming what is missing."""
+    from experiments.rundir import CHECKPOINT
+
+    if not run_dir.is_dir():
+        raise ConfigError(f"{str(run_dir)!r} is not a run directory; pass the --out of a run")
+    if (run_dir / CHECKPOINT).is_file():
+        return "grid"
+    config = run_dir / "config.json"
+    if not config.is_file():
+        raise ConfigError(f"{str(run_dir)!r} is not a run directory (no config.json)")
+    if "world" not in json.loads(config.read_text()):
+        raise ConfigError(f"no {CHECKPOINT} in {str(run_dir)!r}; the run saved no checkpoint yet")
+    from experiments.train_neural import checkpoint_dir
+
+    checkpoint_dir(run_dir)
+    return "neural"
+
+
+def grid_episodes(run_dir: Path, n: int, seed: int) -> tuple[WorldPicture, list, int]:
+    """Tabular run: the training goals in turn, from the start, then from random cells."""
+    from agents.metrics import snippets_of
+    from agents.tabular import greedy_episodes
+    from experiments.train_grid import load_grid_run
+
+    training = load_grid_run(run_dir)
+    spec, config = training.spec, training.config
+    rng = np.random.default_rng(seed)
+    goal_ids = training.train_goal_ids
+    start = spec.index(spec.starts[0])
+    others = np.setdiff1d(np.arange(spec.n_states), goal_ids)
+    goals = np.array([goal_ids[i % len(goal_ids)] for i in range(n)])
+    starts = np.array([start if i < len(goal_ids) else rng.choice(others) for i in range(n)])
+    records = greedy_episodes(
+        training.agent,
+        spec,
+        goals,
+        config,
+        training.posterior,
+        config.time_limit(spec),
+        starts=starts,
+    )
+    cells = np.array(spec.free_cells, dtype=float)[:, ::-1]  # (col, row)
+    episodes = []
+    for ep in records:
+        last = spec.transitions[ep.states[-1], ep.actions[-1]]
+        states, actions, codes = snippets_of([ep], config.window)
+        log_q = training.posterior.log_probs(training.posterior.tokens(states, actions))
+        reward = np.zeros(len(codes))
+        reward[-1] = float(ep.success)
+        episodes.append(
+            RecordedEpisode(
+                points=cells[[*ep.states, last]],
+                codes=codes,
+                log_q=log_q,
+                env_reward=reward,
+                goal=cells[ep.goal],
+                goal_label=str(spec.free_cells[ep.goal]),
+                success=ep.success,
+            )
+        )
+    picture = maze_picture(spec, list(spec.goals), [])
+    return picture, episodes, config.codes
+
+
+def neural_episodes(run_dir: Path, n: int) -> tuple[WorldPicture, list, int]:
+    """Neural run: the training goals, then the held-out goals, in turn."""
+    from experiments.train_neural import load_run
+    from experiments.worlds import goal_label
+
+    training = load_run(run_dir)
+    world = training.eval_env.unwrapped
+    pool = [*world.train_goals, *world.heldout_goals]
+    goals = [pool[i % len(pool)] for i in range(n)]
+    episodes = []
+    for ep in training.greedy(goals):
+        codes = np.asarray(ep["codes"], dtype=np.int64)
+        snippets = ep.get("snippets")
+        log_q = None
+        if training.hierarchical and len(snippets):
+            log_q = training.hierarchy.posterior.log_probs(np.stack(snippets))
+        reward = np.zeros(len(codes))
+        reward[-1] = float(ep["success"])
+        episodes.append(
+            RecordedEpisode(
+                points=world.plot_xy(np.asarray(ep["positions"])),
+                codes=codes,
+                log_q=log_q,
+                env_reward=reward,
+                goal=world.goal_point(ep["goal"]),
+                goal_label=goal_label(ep["goal"]),
+                success=ep["success"],
+            )
+        )
+    spec = getattr(world, "spec_maze", None)
+    if spec is not None:
+        picture = maze_picture(spec, world.train_goals, world.heldout_goals)
+    else:
+        picture = arena_picture(world)
+    return picture, episodes, training.config.codes
+
+
+def maze_picture(spec, train_goals: list, heldout_goals: list) -> WorldPicture:
+    walls = np.argwhere(spec.walls)[:, ::-1].astype(float)
+
+    def labelled(goals):
+        return [(np.asarray(g, dtype=float)[::-1], str(tuple(g))) for g in goals]
+
+    return WorldPicture(walls, None, labelled(train_goals), labelled(heldout_goals), False)
+
+
+def arena_picture(world) -> WorldPicture:
+    from experiments.worlds import goal_label
+
+    h = world.arena_half_width
+    outline = np.array([[-h, -h], [h, -h], [h, h], [-h, h], [-h, -h]])
+    return WorldPicture(
+        None,
+        outline,
+        [(world.goal_point(g), goal_label(g)) for g in world.train_goals],
+        [(world.goal_point(g), goal_label(g)) for g in world.heldout_goals],
+        True,
+    )
+
+
+# --------------------------------------------------------------------- writing
+def code_runs(points: np.ndarray, codes: np.ndarray) -> tuple[list[np.ndarray], list[int]]:
+    """Split a path into strips of constant code (neighbouring strips share their end point)."""
+    switches = np.flatnonzero(np.diff(codes)) + 1
+    bounds = zip(np.r_[0, switches], np.r_[switches, len(codes)], strict=True)
+    strips, ids = [], []
+    for i, j in bounds:
+        strips.append(points[i : j + 1])
+        ids.append(int(codes[i]))
+    return strips, ids
+
+
+def blueprint(n_codes: int) -> rrb.Blueprint:
+    return rrb.Blueprint(
+        rrb.Horizontal(
+            rrb.Spatial2DView(
+                name="map", origin="/", contents=["world/**", "trajectories/**", "agent"]
+            ),
+            rrb.Vertical(
+                rrb.TimeSeriesView(name="posterior belief q(c | xi)", origin="posterior"),
+                rrb.TimeSeriesView(name="reward terms", origin="reward"),
+            ),
+            rrb.Tabs(
+                *[
+                    rrb.Spatial2DView(
+                        name=f"code {c}", origin="/", contents=["world/**", f"codes/code_{c}/**"]
+                    )
+                    for c in range(n_codes)
+                ]
+            ),
+            column_shares=[3, 2, 2],
+        )
+    )
+
+
+def write_recording(
+    path: Path, picture: WorldPicture, episodes: list[RecordedEpisode], n_codes: int
+) -> None:
+    rec = rr.RecordingStream("ihrl", recording_id=path.stem)
+    rec.save(path, default_blueprint=blueprint(n_codes))
+    flip = np.array([1.0, -1.0]) if picture.flip_y else np.ones(2)
+    colours = (code_colours(n_codes) * 255).astype(np.uint8)
+    rec.log(
+        "/",
+        rr.AnnotationContext(
+            [(c, f"code {c}", tuple(int(v) for v in colours[c])) for c in range(n_codes)]
+        ),
+        static=True,
+    )
+    if picture.wall_centers is not None:
+        centers = picture.wall_centers
+        rec.log(
+            "world/walls",
+            rr.Boxes2D(centers=centers, half_sizes=np.full_like(centers, 0.5), colors=(90, 90, 90)),
+            static=True,
+        )
+    if picture.outline is not None:
+        rec.log(
+            "world/arena",
+            rr.LineStrips2D([picture.outline * flip], colors=(90, 90, 90)),
+            static=True,
+        )
+    for name, goals in (("train", picture.train_goals), ("heldout", picture.heldout_goals)):
+        if goals:
+            rec.log(
+                f"world/goals/{name}",
+                rr.Points2D(
+                    [g * flip for g, _ in goals],
+                    labels=[label for _, label in goals],
+                    colors=(240, 200, 0) if name == "train" else (160, 160, 160),
+                    radii=0.12 if picture.wall_centers is not None else 0.01,
+                ),
+                static=True,
+            )
+    step = 0
+    for e, ep in enumerate(episodes):
+        points = ep.points * flip
+        rec.set_time("episode", sequence=e)
+        rec.set_time("step", sequence=step)
+        strips, ids = code_runs(points, ep.codes)
+        rec.log(
+            f"trajectories/ep{e:03d}",
+            rr.LineStrips2D(strips, class_ids=ids, labels=[f"goal {ep.goal_label}"] * len(ids)),
+        )
+        switch_at = np.flatnonzero(np.diff(ep.codes)) + 1
+        if len(switch_at):
+            rec.log(
+                f"trajectories/ep{e:03d}/switches",
+                rr.Points2D(points[switch_at], class_ids=ep.codes[switch_at], radii=0.15),
+            )
+        for strip, c in zip(strips, ids, strict=True):
+            rec.log(f"codes/code_{c}/ep{e:03d}", rr.LineStrips2D([strip], class_ids=[c]))
+        steps = step + np.arange(len(ep.codes))
+        index = [
+            rr.TimeColumn("step", sequence=steps),
+            rr.TimeColumn("episode", sequence=[e] * len(steps)),
+        ]
+        rec.send_columns(
+            "agent",
+            indexes=index,
+            columns=rr.Points2D.columns(positions=points[1:], class_ids=ep.codes),
+        )
+        rec.send_columns(
+            "reward/env", indexes=index, columns=rr.Scalars.columns(scalars=ep.env_reward)
+        )
+        planner = -np.r_[0.0, (np.diff(ep.codes) != 0).astype(float)]
+        rec.send_columns(
+            "reward/planner", indexes=index, columns=rr.Scalars.columns(scalars=planner)
+        )
+        if ep.log_q is not None:
+            bonus = posterior_reward(ep.log_q[np.arange(len(ep.codes)), ep.codes], n_codes)
+            rec.send_columns(
+                "reward/posterior", indexes=index, columns=rr.Scalars.columns(scalars=bonus)
+            )
+            belief = np.exp(ep.log_q)
+            for c in range(n_codes):
+                rec.send_columns(
+                    f"posterior/code_{c}",
+                    indexes=index,
+                    columns=rr.Scalars.columns(scalars=belief[:, c]),
+                )
+        step += len(ep.codes)
+    rec.flush()
+    rec.disconnect()
+
+
+def record(run_dir: Path, out: Path | None, episodes: int, spawn: bool, seed: int = 0) -> Path:
+    """Write the recording of ``episodes`` greedy episodes; returns the .rrd path."""
+    if episodes < 1:
+        raise ConfigError(f"--episodes must be >= 1, got {episodes}")
+    run_dir = Path(run_dir)
+    kind = run_kind(run_dir)
+    out = Path(out) if out else run_dir / "trajectories.rrd"
+    if out.suffix != ".rrd":
+        raise ConfigError(f"output {str(out)!r} must end in .rrd")
+    try:
+        out.parent.mkdir(parents=True, exist_ok=True)
+        fd, tmp_name = tempfile.mkstemp(dir=out.parent, prefix=f".{out.stem}.", suffix=".rrd")
+        os.close(fd)
+    except OSError as exc:
+        raise ConfigError(f"cannot write {str(out)!r}: {exc.strerror}") from None
+    tmp = Path(tmp_name)
+    try:
+        if kind == "grid":
+            picture, eps, n_codes = grid_episodes(run_dir, episodes, seed)
+        else:
+            picture, eps, n_codes = neural_episodes(run_dir, episodes)
+        write_recording(tmp, picture, eps, n_codes)
+        os.replace(tmp, out)
+    finally:
+        tmp.unlink(missing_ok=True)
+    if spawn:
+        viewer = shutil.which("rerun")
+        if viewer is None:
+            raise ConfigError(f"recording written to {out}, but no rerun viewer is on PATH")
+        subprocess.Popen([viewer, str(out)])
+    return out
