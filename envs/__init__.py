@@ -6,6 +6,13 @@
 
 from gymnasium.envs.registration import register, registry
 
+try:  # gymnasium-robotics prints a notice on stderr about its Adroit envs (unused here)
+    from farama_notifications import notifications
+
+    notifications.pop("gymnasium_robotics", None)
+except ImportError:
+    pass
+
 from envs.goal_env import MultiGoalEnv
 from envs.grid import BatchedGridMaze, GridMaze
 from envs.maze import DEFAULT_MAZE, MazeError, MazeSpec, builtin_names, load_maze
@@ -26,6 +33,7 @@ ENV_IDS = {
     "ihrl/GridMaze-v0": "envs.grid:GridMaze",
     "ihrl/PointMaze-v0": "envs.point:PointMaze",
     "ihrl/PointArena-v0": "envs.point:PointArena",
+    "ihrl/HandReach-v0": "envs.hand:HandReach",
 }
 
 for env_id, entry_point in ENV_IDS.items():

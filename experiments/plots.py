@@ -153,7 +153,7 @@ def neural_figures(training, summary: dict, fig_dir: Path) -> None:
     spec = getattr(world, "spec_maze", None)
     if spec is not None:
         draw_maze(ax, spec)
-    else:
+    elif hasattr(world, "arena_half_width"):
         half = world.arena_half_width
         ax.add_patch(plt.Rectangle((-half, -half), 2 * half, 2 * half, fill=False, lw=2))
         ax.set_xlim(-half - 0.02, half + 0.02)
@@ -161,10 +161,58 @@ def neural_figures(training, summary: dict, fig_dir: Path) -> None:
         ax.set_aspect("equal")
     paths, start = world_paths(world, training.greedy())
     title = f"greedy paths to the training goals, {summary['world']} ({summary['method']})"
+    if summary["world"] == "hand":
+        title += ": thumb tip (x, y)"
     draw_coloured_paths(ax, paths, k, title, start=start)
     fig.tight_layout()
     fig.savefig(fig_dir / "trajectories.png", dpi=110)
     plt.close(fig)
+    if summary["world"] == "hand":
+        fingertip_table(summary, fig_dir / "fingertip_motion.png")
+        if training.hierarchical:
+            hand_frames(training, fig_dir)
+
+
+def fingertip_table(summary: dict, path: Path) -> None:
+    motion = np.array(summary["fingertip_motion_m_per_code"]) * 100
+    fig, ax = plt.subplots(figsize=(5, 1.2 + 0.4 * len(motion)))
+    im = ax.imshow(motion, cmap="magma")
+    ax.set_xticks(range(5), summary["fingertips"], fontsize=7)
+    ax.set_yticks(range(len(motion)), [f"code {c}" for c in range(len(motion))], fontsize=7)
+    for (i, j), v in np.ndenumerate(motion):
+        ax.text(j, i, f"{v:.1f}", ha="center", va="center", fontsize=6, color="w")
+    ax.set_title("fingertip travel per episode under each code (cm)", fontsize=9)
+    fig.colorbar(im, ax=ax, fraction=0.05)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+def hand_frames(training, fig_dir: Path, frames: int = 5) -> None:
+    """A strip of rendered frames per code: the hand driven by that code to a training goal."""
+    from dataclasses import replace
+
+    from agents.neural import CodeConditionedEnv
+    from experiments.worlds import make_world
+
+    try:
+        settings = replace(training.config.world_settings(), render_mode="rgb_array")
+        world = make_world(settings)
+        env = CodeConditionedEnv(world, training.hierarchy, explore=False)
+        for c in range(training.config.codes):
+            goal = world.train_goals[c % len(world.train_goals)]
+            obs, _ = env.reset(seed=0, options={"goal": goal, "code": c})
+            images, done = [world.render()], False
+            while not done:
+                action, _ = training.model.predict(obs, deterministic=True)
+                obs, _, terminated, truncated, _ = env.step(action)
+                images.append(world.render())
+                done = terminated or truncated
+            pick = np.linspace(0, len(images) - 1, frames).round().astype(int)
+            plt.imsave(fig_dir / f"hand_code_{c}.png", np.hstack([images[i] for i in pick]))
+        env.take_episodes()
+    except Exception as exc:  # no OpenGL context: the run is fine, only the pictures are missing
+        print(f"warning: no hand frames ({type(exc).__name__}: {exc}); set MUJOCO_GL=egl")
 
 
 METHOD_COLOURS = {

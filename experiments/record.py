@@ -45,6 +45,7 @@ class RecordedEpisode:
     goal: np.ndarray  # (2,)
     goal_label: str
     success: bool
+    fingertips: np.ndarray | None = None  # (T + 1, 5, 3) on the hand
 
 
 @dataclass
@@ -151,13 +152,18 @@ def neural_episodes(run_dir: Path, n: int) -> tuple[WorldPicture, list, int]:
                 goal=world.goal_point(ep["goal"]),
                 goal_label=goal_label(ep["goal"]),
                 success=ep["success"],
+                fingertips=np.asarray(ep["positions"]).reshape(-1, 5, 3)
+                if training.config.world == "hand"
+                else None,
             )
         )
     spec = getattr(world, "spec_maze", None)
     if spec is not None:
         picture = maze_picture(spec, world.train_goals, world.heldout_goals)
-    else:
+    elif hasattr(world, "arena_half_width"):
         picture = arena_picture(world)
+    else:
+        picture = hand_picture(world)
     return picture, episodes, training.config.codes
 
 
@@ -184,6 +190,18 @@ def arena_picture(world) -> WorldPicture:
     )
 
 
+def hand_picture(world) -> WorldPicture:
+    """The hand: goals drawn at the thumb tip's (x, y), labelled by the pinching finger."""
+    fingers = dict(zip(map(world._key, world.goals), world.goal_fingers, strict=True))
+
+    def labelled(goals):
+        return [(world.goal_point(g), f"pinch {fingers[world._key(g)]}") for g in goals]
+
+    return WorldPicture(
+        None, None, labelled(world.train_goals), labelled(world.heldout_goals), True
+    )
+
+
 # --------------------------------------------------------------------- writing
 def code_runs(points: np.ndarray, codes: np.ndarray) -> tuple[list[np.ndarray], list[int]]:
     """Split a path into strips of constant code (neighbouring strips share their end point)."""
@@ -196,12 +214,15 @@ def code_runs(points: np.ndarray, codes: np.ndarray) -> tuple[list[np.ndarray], 
     return strips, ids
 
 
-def blueprint(n_codes: int) -> rrb.Blueprint:
+def blueprint(n_codes: int, hand: bool) -> rrb.Blueprint:
+    world_map = rrb.Spatial2DView(
+        name="map", origin="/", contents=["world/**", "trajectories/**", "agent"]
+    )
+    if hand:
+        world_map = rrb.Vertical(world_map, rrb.Spatial3DView(name="fingertips", origin="hand"))
     return rrb.Blueprint(
         rrb.Horizontal(
-            rrb.Spatial2DView(
-                name="map", origin="/", contents=["world/**", "trajectories/**", "agent"]
-            ),
+            world_map,
             rrb.Vertical(
                 rrb.TimeSeriesView(name="posterior belief q(c | xi)", origin="posterior"),
                 rrb.TimeSeriesView(name="reward terms", origin="reward"),
@@ -223,7 +244,8 @@ def write_recording(
     path: Path, picture: WorldPicture, episodes: list[RecordedEpisode], n_codes: int
 ) -> None:
     rec = rr.RecordingStream("ihrl", recording_id=path.stem)
-    rec.save(path, default_blueprint=blueprint(n_codes))
+    hand = any(ep.fingertips is not None for ep in episodes)
+    rec.save(path, default_blueprint=blueprint(n_codes, hand))
     flip = np.array([1.0, -1.0]) if picture.flip_y else np.ones(2)
     colours = (code_colours(n_codes) * 255).astype(np.uint8)
     rec.log(
@@ -254,7 +276,7 @@ def write_recording(
                     [g * flip for g, _ in goals],
                     labels=[label for _, label in goals],
                     colors=(240, 200, 0) if name == "train" else (160, 160, 160),
-                    radii=0.12 if picture.wall_centers is not None else 0.01,
+                    radii=0.12 if picture.wall_centers is not None else 0.004,
                 ),
                 static=True,
             )
@@ -305,6 +327,12 @@ def write_recording(
                     indexes=index,
                     columns=rr.Scalars.columns(scalars=belief[:, c]),
                 )
+        if ep.fingertips is not None:
+            from envs.hand import FINGERS
+
+            for t, tips in enumerate(ep.fingertips[1:]):
+                rec.set_time("step", sequence=step + t)
+                rec.log("hand/fingertips", rr.Points3D(tips, labels=list(FINGERS), radii=0.004))
         step += len(ep.codes)
     rec.flush()
     rec.disconnect()

@@ -31,6 +31,7 @@ from agents.metrics import information
 from agents.neural import (
     CODE_MODES,
     POSTERIOR_ARCHS,
+    POSTERIOR_FORMS,
     CodeConditionedEnv,
     Hierarchy,
     IntrinsicReplayBuffer,
@@ -89,6 +90,7 @@ class NeuralConfig(NeuralParams):
             "algo": (self.algo, ("auto", *ALGOS)),
             "code_mode": (self.code_mode, CODE_MODES),
             "posterior_arch": (self.posterior_arch, POSTERIOR_ARCHS),
+            "posterior_form": (self.posterior_form, POSTERIOR_FORMS),
         }
         for key, (value, allowed) in checks.items():
             if value not in allowed:
@@ -300,7 +302,21 @@ class NeuralTraining:
             ],
             "env_steps": self.env_steps,
             "wall_clock_s": self.wall_clock_s,
+            **self._world_extras(episodes),
         }
+
+    def _world_extras(self, episodes: list[dict]) -> dict:
+        """World-specific tables: on the hand, how far each fingertip moves under each code."""
+        if self.config.world != "hand":
+            return {}
+        from envs.hand import FINGERS, fingertip_motion
+
+        motion = fingertip_motion(
+            [ep["positions"] for ep in episodes],
+            [ep["codes"] for ep in episodes],
+            self.config.codes,
+        )
+        return {"fingertips": list(FINGERS), "fingertip_motion_m_per_code": motion.tolist()}
 
     # ----------------------------------------------------------------- checkpoints
     def save(self, run_dir: Path) -> None:

@@ -27,11 +27,21 @@ class WorldSettings:
     train_goals: list
     max_episode_steps: int
     physics: dict[str, float]
+    render_mode: str | None = None
+
+
+def goal_cells(goals: list) -> list[tuple[int, int]]:
+    """Maze worlds' goals are (row, col) cells; a non-integer entry is a one-line error."""
+    cells = []
+    for g in goals:
+        if len(g) != 2 or any(not float(v).is_integer() for v in g):
+            raise MazeError(f"goal {list(g)} is not a cell; write it as ROW,COL integers")
+        cells.append((int(g[0]), int(g[1])))
+    return cells
 
 
 def make_world(s: WorldSettings) -> MultiGoalEnv:
     """The world named ``s.world``; a bad name, maze or goal raises a one-line error."""
-    goals = [tuple(int(v) for v in g) for g in s.train_goals] if s.world != "point-arena" else None
     steps = s.max_episode_steps or None
     if s.world == "grid":
         from envs.grid import GridMaze
@@ -40,14 +50,14 @@ def make_world(s: WorldSettings) -> MultiGoalEnv:
             s.maze or DEFAULT_MAZES["grid"],
             obs_mode="onehot",
             max_episode_steps=steps,
-            train_goals=goals,
+            train_goals=goal_cells(s.train_goals),
         )
     if s.world == "point-maze":
         from envs.point import PointMaze
 
         return PointMaze(
             s.maze or DEFAULT_MAZES["point-maze"],
-            train_goals=goals,
+            train_goals=goal_cells(s.train_goals),
             max_episode_steps=steps,
             physics=s.physics,
         )
@@ -62,7 +72,11 @@ def make_world(s: WorldSettings) -> MultiGoalEnv:
     if s.world == "hand":
         from envs.hand import HandReach
 
-        return HandReach(max_episode_steps=steps or 50)
+        return HandReach(
+            train_goals=[list(g) for g in s.train_goals] or None,
+            max_episode_steps=steps or 50,
+            render_mode=s.render_mode,
+        )
     raise MazeError(f"unknown world {s.world!r}; choose one of {', '.join(WORLDS)}")
 
 
