@@ -27,7 +27,6 @@ from torch import nn
 from agents.rewards import posterior_reward
 
 POSTERIOR_ARCHS = ("mlp", "conv", "gru")
-POSTERIOR_FORMS = ("inforl", "nonpositive")
 CODE_MODES = ("fixed", "reselect")
 
 
@@ -41,10 +40,6 @@ class NeuralParams:
     reselect_every: int = 10
     beta: float = 0.1
     lam: float = 0.1
-    # "inforl": log q(c|xi) - log p(c), as on the grid. "nonpositive": the same minus log K, so
-    # it never pays to stay alive: with termination on success a positive per-step bonus makes
-    # the worker hover near its goal instead of ending the episode (measured on the point maze)
-    posterior_form: str = "inforl"
     posterior_arch: str = "mlp"  # mlp | conv (1-D convolution over the window) | gru
     posterior_hidden: int = 64
     posterior_lr: float = 1e-3
@@ -184,12 +179,7 @@ class Hierarchy:
     def intrinsic_reward(self, snippets: np.ndarray, codes: np.ndarray) -> np.ndarray:
         """Posterior term log q(c|xi) - log p(c), batched, clipped as on the grid."""
         log_q = self.posterior.log_probs(snippets)[np.arange(len(codes)), codes]
-        bonus = posterior_reward(log_q, self.params.codes)
-        return (
-            bonus - np.log(self.params.codes)
-            if self.params.posterior_form == "nonpositive"
-            else bonus
-        )
+        return posterior_reward(log_q, self.params.codes)
 
     # ----------------------------------------------------------------- learning
     def posterior_step(self, snippets: np.ndarray, codes: np.ndarray) -> float:

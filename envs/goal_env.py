@@ -87,3 +87,23 @@ class MultiGoalEnv(gym.Env, Generic[GoalT]):
     def _key(goal: Any) -> Any:
         arr = np.asarray(goal)
         return tuple(np.round(arr.reshape(-1), 9).tolist())
+
+
+class StepCost(gym.Wrapper):
+    """Subtract ``cost`` from every reward, in ``step`` and in ``compute_reward`` (so HER's
+    relabelled rewards carry it too): with cost 1, success rewards 1 / 0 become HER's 0 / -1.
+
+    With termination on success this makes ending the episode worth something; SAC's entropy
+    bonus otherwise pays a worker for staying alive, and it learns to avoid the goal.
+    """
+
+    def __init__(self, env: gym.Env, cost: float) -> None:
+        super().__init__(env)
+        self.cost = cost
+
+    def step(self, action):
+        obs, reward, terminated, truncated, info = self.env.step(action)
+        return obs, reward - self.cost, terminated, truncated, info
+
+    def compute_reward(self, achieved_goal, desired_goal, info):
+        return self.env.unwrapped.compute_reward(achieved_goal, desired_goal, info) - self.cost

@@ -31,13 +31,12 @@ from agents.metrics import information
 from agents.neural import (
     CODE_MODES,
     POSTERIOR_ARCHS,
-    POSTERIOR_FORMS,
     CodeConditionedEnv,
     Hierarchy,
     IntrinsicReplayBuffer,
     NeuralParams,
 )
-from envs.goal_env import MultiGoalEnv
+from envs.goal_env import MultiGoalEnv, StepCost
 from experiments.config import ConfigError, from_dict, to_dict
 from experiments.rundir import append_jsonl, prepare_out_dir, read_json, write_json
 from experiments.worlds import (
@@ -78,6 +77,7 @@ class NeuralConfig(NeuralParams):
     exploration_fraction: float = 0.3  # dqn only
     target_update_interval: int = 500  # dqn only
     her_goals: int = 4  # flat_her: relabelled goals per transition
+    step_cost: float = 0.0  # subtracted from every env reward, both methods (see StepCost)
     mass_scale: float = 1.0  # physics transfer: the point mass's mass, damping, actuator gear
     damping_scale: float = 1.0
     gear_scale: float = 1.0
@@ -90,7 +90,6 @@ class NeuralConfig(NeuralParams):
             "algo": (self.algo, ("auto", *ALGOS)),
             "code_mode": (self.code_mode, CODE_MODES),
             "posterior_arch": (self.posterior_arch, POSTERIOR_ARCHS),
-            "posterior_form": (self.posterior_form, POSTERIOR_FORMS),
         }
         for key, (value, allowed) in checks.items():
             if value not in allowed:
@@ -145,7 +144,10 @@ class NeuralTraining:
         return CodeConditionedEnv(world, self.hierarchy, explore) if self.hierarchical else world
 
     def _make_train_env(self):
-        return Monitor(self._wrap(make_world(self.config.world_settings()), explore=True))
+        world = make_world(self.config.world_settings())
+        if self.config.step_cost:
+            world = StepCost(world, self.config.step_cost)
+        return Monitor(self._wrap(world, explore=True))
 
     def _algo_kwargs(self) -> dict[str, Any]:
         c = self.config
@@ -256,9 +258,11 @@ class NeuralTraining:
     def collect_episodes(self) -> None:
         """Finished training episodes, with their posterior return computed in one batch each."""
         if not self.hierarchical:
-            for info in self.model.ep_info_buffer:
-                self._episodes.append({"env": info["r"], "success": info["r"] > 0})
+            # SB3 appends to both buffers when an episode ends (Monitor's info, is_success)
+            done = zip(self.model.ep_info_buffer, self.model.ep_success_buffer, strict=False)
+            self._episodes.extend({"env": info["r"], "success": bool(ok)} for info, ok in done)
             self.model.ep_info_buffer.clear()
+            self.model.ep_success_buffer.clear()
             return
         for env in self.vec_env.envs:
             for ep in _wrapper(env).take_episodes():

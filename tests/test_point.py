@@ -78,3 +78,15 @@ def test_bad_goals_and_physics_raise_one_line_errors(make, match):
     with pytest.raises(MazeError, match=match) as info:
         make()
     assert "\n" not in str(info.value)
+
+
+def test_step_cost_shifts_step_and_relabelled_rewards_alike():
+    from envs.goal_env import StepCost
+
+    env = StepCost(PointMaze("u_maze"), 1.0)
+    env.reset(seed=0)
+    _, reward, *_ = env.step(np.zeros(2, dtype=np.float32))
+    assert reward == -1.0
+    ag = np.array([[0.0, 0.0], [1.0, 1.0]])
+    relabelled = env.get_wrapper_attr("compute_reward")(ag, np.zeros((2, 2)), {})
+    np.testing.assert_array_equal(relabelled, [0.0, -1.0])
