@@ -73,8 +73,10 @@ def cmd_generalize_neural(args: argparse.Namespace) -> None:
     from experiments import generalize_neural as gn
 
     config = build_config(gn.AdaptConfig, None, args)
-    result = gn.run(Path(args.run), config, args.out)
-    print(gn.format_table(result))
+    if config.physics_changed:
+        print(gn.format_transfer(gn.transfer(Path(args.run), config, args.out)))
+    else:
+        print(gn.format_table(gn.run(Path(args.run), config, args.out)))
 
 
 def cmd_sweep(args: argparse.Namespace) -> None:

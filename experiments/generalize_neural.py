@@ -23,31 +23,89 @@ class AdaptConfig:
     adapt_steps: int = 10_000  # env steps of adaptation per held-out goal
     adapt_eval_every: int = 1000
     adapt_master_eps: float = 0.3  # the master must try its codes on a goal it never saw
+    # physics transfer: any scale != 1 adapts on the *training* goals with the point mass changed
+    mass_scale: float = 1.0
+    damping_scale: float = 1.0
+    gear_scale: float = 1.0
+
+    @property
+    def physics_changed(self) -> bool:
+        return (self.mass_scale, self.damping_scale, self.gear_scale) != (1.0, 1.0, 1.0)
+
+
+def adapt(training, goals: list, config: AdaptConfig) -> list[tuple[int, float]]:
+    """Keep learning with ``goals`` as the training goals; (steps, greedy success rate) curve."""
+    for env in training.vec_env.envs:
+        env.unwrapped.set_train_goals(goals)
+    training.hierarchy.master_eps = config.adapt_master_eps
+
+    def success() -> float:
+        return float(np.mean([ep["success"] for ep in training.greedy(goals)]))
+
+    curve = [(0, success())]
+    start = training.env_steps
+
+    def on_eval(t: int) -> bool:
+        curve.append((t - start, success()))
+        return True
+
+    callback = HierarchyCallback(training, config.adapt_eval_every, on_eval, decay_master=False)
+    training.model.learn(config.adapt_steps, callback=callback, reset_num_timesteps=False)
+    return curve
 
 
 def adapt_to_goal(run_dir: Path, goal, config: AdaptConfig) -> dict:
     """Success of greedy episodes to ``goal`` before (step 0) and during adaptation."""
-    training = load_run(run_dir)
-    for env in training.vec_env.envs:
-        env.unwrapped.set_train_goals([goal])
-    training.hierarchy.master_eps = config.adapt_master_eps
-    curve = [(0, bool(training.greedy([goal])[0]["success"]))]
-
-    def on_eval(t: int) -> bool:
-        curve.append((t - start, bool(training.greedy([goal])[0]["success"])))
-        return True
-
-    start = training.env_steps
-    callback = HierarchyCallback(training, config.adapt_eval_every, on_eval, decay_master=False)
-    training.model.learn(config.adapt_steps, callback=callback, reset_num_timesteps=False)
+    curve = adapt(load_run(run_dir), [goal], config)
     solved = [t for t, ok in curve if ok]
     return {
         "goal": goal_label(goal),
-        "zero_shot_success": curve[0][1],
-        "final_success": curve[-1][1],
+        "zero_shot_success": bool(curve[0][1]),
+        "final_success": bool(curve[-1][1]),
         "steps_to_first_success": solved[0] if solved else None,
         "curve": curve,
     }
+
+
+def transfer(run_dir: Path, config: AdaptConfig, out: Path | None = None) -> dict:
+    """The trained run under changed physics: success before and while re-learning the
+    training goals, and the steps until it is back at its own final success rate."""
+    run_dir = Path(run_dir)
+    before = load_run(run_dir)
+    reference = float(np.mean([ep["success"] for ep in before.greedy()]))
+    physics = {
+        "mass_scale": config.mass_scale,
+        "damping_scale": config.damping_scale,
+        "gear_scale": config.gear_scale,
+    }
+    changed = load_run(run_dir, overrides=physics)
+    goals = list(changed.eval_env.unwrapped.train_goals)
+    curve = adapt(changed, goals, config)
+    recovered = [t for t, rate in curve if rate >= reference]
+    result = {
+        "run": str(run_dir),
+        "method": changed.config.method,
+        "physics": physics,
+        "success_before_change": reference,
+        "success_after_change": curve[0][1],
+        "final_success": curve[-1][1],
+        "steps_to_recover": recovered[0] if recovered else None,
+        "adapt_steps": config.adapt_steps,
+        "curve": curve,
+    }
+    out = prepare_out_dir(Path(out) if out else run_dir / "transfer")
+    write_json(out / "transfer.json", result)
+    return result
+
+
+def format_transfer(result: dict) -> str:
+    steps = result["steps_to_recover"]
+    return (
+        f"physics {result['physics']}: training-goal success {result['success_before_change']:.2f}"
+        f" before the change, {result['success_after_change']:.2f} right after, "
+        f"{result['final_success']:.2f} after {result['adapt_steps']} steps; recovered "
+        + ("never" if steps is None else f"after {steps} steps")
+    )
 
 
 def run(run_dir: Path, config: AdaptConfig, out: Path | None = None) -> dict:

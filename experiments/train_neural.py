@@ -460,12 +460,12 @@ def start(config: NeuralConfig, out: Path) -> NeuralTraining:
     return training
 
 
-def load_run(run_dir: Path) -> NeuralTraining:
-    """Rebuild a run from its ``config.json`` and load its newest checkpoint."""
+def load_run(run_dir: Path, overrides: dict | None = None) -> NeuralTraining:
+    """Rebuild a run from its ``config.json`` (with ``overrides``), load its newest checkpoint."""
     run_dir = Path(run_dir)
     if not (run_dir / "config.json").is_file():
         raise ConfigError(f"{str(run_dir)!r} is not a run directory (no config.json)")
-    config = from_dict(NeuralConfig, read_json(run_dir / "config.json"))
+    config = from_dict(NeuralConfig, {**read_json(run_dir / "config.json"), **(overrides or {})})
     checkpoint_dir(run_dir)
     training = NeuralTraining(config)
     training.load(run_dir)

@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 from rerun.chunk import RrdReader
 
-from experiments import record, train_grid, train_neural
+from experiments import record, train_grid
 from experiments.cli import main
 from experiments.config import from_dict
 
@@ -21,26 +21,6 @@ def grid_run(tmp_path_factory):
         train_grid.GridConfig, {"maze": "open", "codes": 4, "steps": 1500, "eval_every": 500}
     )
     train_grid.run(train_grid.start(config, out), out, progress=False, figures=False)
-    return out
-
-
-@pytest.fixture(scope="module")
-def arena_run(tmp_path_factory):
-    out = tmp_path_factory.mktemp("arena-run")
-    config = from_dict(
-        train_neural.NeuralConfig,
-        {
-            "world": "point-arena",
-            "codes": 2,
-            "steps": 600,
-            "eval_every": 300,
-            "learning_starts": 200,
-            "net_arch": [16, 16],
-            "batch_size": 32,
-            "max_episode_steps": 40,
-        },
-    )
-    train_neural.run(train_neural.start(config, out), out, progress=False, figures=False)
     return out
 
 

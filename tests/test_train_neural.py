@@ -123,3 +123,24 @@ def test_bad_input_is_one_line_exit_2_and_writes_nothing(tmp_path, capsys, argv,
 def test_resume_of_a_directory_that_is_not_a_run_fails_cleanly(tmp_path, capsys):
     assert main(["train", "point-maze", "--resume", str(tmp_path)]) == 2
     assert "not a run directory" in capsys.readouterr().err
+
+
+def test_heldout_adaptation_writes_a_curve_per_heldout_goal(arena_run, tmp_path):
+    out = tmp_path / "gen"
+    argv = ["generalize", "point-arena", "--run", str(arena_run), "--out", str(out)]
+    assert main([*argv, "--adapt-steps", "200", "--adapt-eval-every", "100"]) == 0
+    result = json.loads((out / "generalization.json").read_text())
+    assert len(result["per_goal"]) == 4  # the arena's 4 held-out ring goals
+    for goal in result["per_goal"]:
+        assert [t for t, _ in goal["curve"]] == [0, 100, 200]
+
+
+def test_physics_transfer_reports_success_before_and_after_the_change(arena_run, tmp_path):
+    out = tmp_path / "transfer"
+    argv = ["generalize", "point-arena", "--run", str(arena_run), "--out", str(out)]
+    argv += ["--mass-scale", "3", "--adapt-steps", "200", "--adapt-eval-every", "100"]
+    assert main(argv) == 0
+    result = json.loads((out / "transfer.json").read_text())
+    assert result["physics"]["mass_scale"] == 3.0
+    assert {"success_before_change", "success_after_change", "steps_to_recover"} <= set(result)
+    assert json.loads((arena_run / "config.json").read_text())["mass_scale"] == 1.0
