@@ -77,7 +77,7 @@ def learning_curves(history: list[dict], n_codes: int, path: Path) -> None:
         axes[1].axhline(1.0, color="k", lw=0.6, ls="--")
         axes[1].set_title("median path / BFS optimum", fontsize=9)
     else:
-        axes[1].plot(x, [r["median_steps_to_goal"] or np.nan for r in history])
+        axes[1].plot(x, [r.get("median_steps_to_goal") or np.nan for r in history])
         axes[1].set_title("median steps to a reached goal", fontsize=9)
     for term in ("env", "posterior", "planner"):
         axes[2].plot(x, [r[f"train_return_{term}"] for r in history], label=term)

@@ -79,9 +79,77 @@ def run_kind(run_dir: Path) -> str:
     return "neural"
 
 
+def tabular_recorded(training, records: list) -> list[RecordedEpisode]:
+    """Tabular greedy episodes (state ids) as recorded episodes in (col, row) coordinates."""
+    from agents.metrics import snippets_of
+
+    spec, window = training.spec, training.config.window
+    cells = np.array(spec.free_cells, dtype=float)[:, ::-1]
+    episodes = []
+    for ep in records:
+        last = spec.transitions[ep.states[-1], ep.actions[-1]]
+        states, actions, codes = snippets_of([ep], window)
+        log_q = training.posterior.log_probs(training.posterior.tokens(states, actions))
+        reward = np.zeros(len(codes))
+        reward[-1] = float(ep.success)
+        episodes.append(
+            RecordedEpisode(
+                points=cells[[*ep.states, last]],
+                codes=codes,
+                log_q=log_q,
+                env_reward=reward,
+                goal=cells[ep.goal],
+                goal_label=str(spec.free_cells[ep.goal]),
+                success=ep.success,
+            )
+        )
+    return episodes
+
+
+def neural_recorded(training, greedy: list[dict]) -> list[RecordedEpisode]:
+    """Neural-run greedy episodes as recorded episodes in the world's picture coordinates."""
+    from experiments.worlds import goal_label
+
+    world = training.eval_env.unwrapped
+    episodes = []
+    for ep in greedy:
+        codes = np.asarray(ep["codes"], dtype=np.int64)
+        log_q = None
+        if training.hierarchical and len(ep["snippets"]):
+            log_q = training.hierarchy.posterior.log_probs(np.stack(ep["snippets"]))
+        reward = np.zeros(len(codes))
+        reward[-1] = float(ep["success"])
+        hand = training.config.world == "hand"
+        episodes.append(
+            RecordedEpisode(
+                points=world.plot_xy(np.asarray(ep["positions"])),
+                codes=codes,
+                log_q=log_q,
+                env_reward=reward,
+                goal=world.goal_point(ep["goal"]),
+                goal_label=goal_label(ep["goal"]),
+                success=ep["success"],
+                fingertips=np.asarray(ep["positions"]).reshape(-1, 5, 3) if hand else None,
+            )
+        )
+    return episodes
+
+
+def picture_of(training) -> WorldPicture:
+    """The static picture of a run's world (tabular grid or any neural world)."""
+    if not hasattr(training, "eval_env"):
+        return maze_picture(training.spec, list(training.spec.goals), [])
+    world = training.eval_env.unwrapped
+    spec = getattr(world, "spec_maze", None)
+    if spec is not None:
+        return maze_picture(spec, world.train_goals, world.heldout_goals)
+    if hasattr(world, "arena_half_width"):
+        return arena_picture(world)
+    return hand_picture(world)
+
+
 def grid_episodes(run_dir: Path, n: int, seed: int) -> tuple[WorldPicture, list, int]:
     """Tabular run: the training goals in turn, from the start, then from random cells."""
-    from agents.metrics import snippets_of
     from agents.tabular import greedy_episodes
     from experiments.train_grid import load_grid_run
 
@@ -102,69 +170,18 @@ def grid_episodes(run_dir: Path, n: int, seed: int) -> tuple[WorldPicture, list,
         config.time_limit(spec),
         starts=starts,
     )
-    cells = np.array(spec.free_cells, dtype=float)[:, ::-1]  # (col, row)
-    episodes = []
-    for ep in records:
-        last = spec.transitions[ep.states[-1], ep.actions[-1]]
-        states, actions, codes = snippets_of([ep], config.window)
-        log_q = training.posterior.log_probs(training.posterior.tokens(states, actions))
-        reward = np.zeros(len(codes))
-        reward[-1] = float(ep.success)
-        episodes.append(
-            RecordedEpisode(
-                points=cells[[*ep.states, last]],
-                codes=codes,
-                log_q=log_q,
-                env_reward=reward,
-                goal=cells[ep.goal],
-                goal_label=str(spec.free_cells[ep.goal]),
-                success=ep.success,
-            )
-        )
-    picture = maze_picture(spec, list(spec.goals), [])
-    return picture, episodes, config.codes
+    return picture_of(training), tabular_recorded(training, records), config.codes
 
 
 def neural_episodes(run_dir: Path, n: int) -> tuple[WorldPicture, list, int]:
     """Neural run: the training goals, then the held-out goals, in turn."""
     from experiments.train_neural import load_run
-    from experiments.worlds import goal_label
 
     training = load_run(run_dir)
     world = training.eval_env.unwrapped
     pool = [*world.train_goals, *world.heldout_goals]
-    goals = [pool[i % len(pool)] for i in range(n)]
-    episodes = []
-    for ep in training.greedy(goals):
-        codes = np.asarray(ep["codes"], dtype=np.int64)
-        snippets = ep.get("snippets")
-        log_q = None
-        if training.hierarchical and len(snippets):
-            log_q = training.hierarchy.posterior.log_probs(np.stack(snippets))
-        reward = np.zeros(len(codes))
-        reward[-1] = float(ep["success"])
-        episodes.append(
-            RecordedEpisode(
-                points=world.plot_xy(np.asarray(ep["positions"])),
-                codes=codes,
-                log_q=log_q,
-                env_reward=reward,
-                goal=world.goal_point(ep["goal"]),
-                goal_label=goal_label(ep["goal"]),
-                success=ep["success"],
-                fingertips=np.asarray(ep["positions"]).reshape(-1, 5, 3)
-                if training.config.world == "hand"
-                else None,
-            )
-        )
-    spec = getattr(world, "spec_maze", None)
-    if spec is not None:
-        picture = maze_picture(spec, world.train_goals, world.heldout_goals)
-    elif hasattr(world, "arena_half_width"):
-        picture = arena_picture(world)
-    else:
-        picture = hand_picture(world)
-    return picture, episodes, training.config.codes
+    episodes = neural_recorded(training, training.greedy([pool[i % len(pool)] for i in range(n)]))
+    return picture_of(training), episodes, training.config.codes
 
 
 def maze_picture(spec, train_goals: list, heldout_goals: list) -> WorldPicture:
@@ -240,11 +257,9 @@ def blueprint(n_codes: int, hand: bool) -> rrb.Blueprint:
     )
 
 
-def write_recording(
-    path: Path, picture: WorldPicture, episodes: list[RecordedEpisode], n_codes: int
-) -> None:
+def open_recording(path: Path, picture: WorldPicture, n_codes: int, hand: bool):
+    """A recording stream saving to ``path``, with the annotation context and the world."""
     rec = rr.RecordingStream("ihrl", recording_id=path.stem)
-    hand = any(ep.fingertips is not None for ep in episodes)
     rec.save(path, default_blueprint=blueprint(n_codes, hand))
     flip = np.array([1.0, -1.0]) if picture.flip_y else np.ones(2)
     colours = (code_colours(n_codes) * 255).astype(np.uint8)
@@ -280,24 +295,36 @@ def write_recording(
                 ),
                 static=True,
             )
+    return rec, flip
+
+
+def log_strips(rec, name: str, ep: RecordedEpisode, flip: np.ndarray) -> np.ndarray:
+    """The episode's code-coloured strips, its switches and its per-code copies."""
+    points = ep.points * flip
+    strips, ids = code_runs(points, ep.codes)
+    labels = [f"goal {ep.goal_label}"] * len(ids)
+    rec.log(f"trajectories/{name}", rr.LineStrips2D(strips, class_ids=ids, labels=labels))
+    switch_at = np.flatnonzero(np.diff(ep.codes)) + 1
+    if len(switch_at):
+        rec.log(
+            f"trajectories/{name}/switches",
+            rr.Points2D(points[switch_at], class_ids=ep.codes[switch_at], radii=0.15),
+        )
+    for strip, c in zip(strips, ids, strict=True):
+        rec.log(f"codes/code_{c}/{name}", rr.LineStrips2D([strip], class_ids=[c]))
+    return points
+
+
+def write_recording(
+    path: Path, picture: WorldPicture, episodes: list[RecordedEpisode], n_codes: int
+) -> None:
+    hand = any(ep.fingertips is not None for ep in episodes)
+    rec, flip = open_recording(path, picture, n_codes, hand)
     step = 0
     for e, ep in enumerate(episodes):
-        points = ep.points * flip
         rec.set_time("episode", sequence=e)
         rec.set_time("step", sequence=step)
-        strips, ids = code_runs(points, ep.codes)
-        rec.log(
-            f"trajectories/ep{e:03d}",
-            rr.LineStrips2D(strips, class_ids=ids, labels=[f"goal {ep.goal_label}"] * len(ids)),
-        )
-        switch_at = np.flatnonzero(np.diff(ep.codes)) + 1
-        if len(switch_at):
-            rec.log(
-                f"trajectories/ep{e:03d}/switches",
-                rr.Points2D(points[switch_at], class_ids=ep.codes[switch_at], radii=0.15),
-            )
-        for strip, c in zip(strips, ids, strict=True):
-            rec.log(f"codes/code_{c}/ep{e:03d}", rr.LineStrips2D([strip], class_ids=[c]))
+        points = log_strips(rec, f"ep{e:03d}", ep, flip)
         steps = step + np.arange(len(ep.codes))
         index = [
             rr.TimeColumn("step", sequence=steps),
@@ -336,6 +363,22 @@ def write_recording(
         step += len(ep.codes)
     rec.flush()
     rec.disconnect()
+
+
+def write_training_recording(
+    path: Path, picture: WorldPicture, snapshots: list, n_codes: int
+) -> None:
+    """How the codes emerge: each evaluation's greedy episodes on the ``train_step`` timeline
+    (env steps), one entity per goal, so scrubbing the timeline replays the training."""
+    tmp = path.with_name(f".{path.name}.tmp")
+    rec, flip = open_recording(tmp, picture, n_codes, hand=False)
+    for env_steps, episodes in snapshots:
+        rec.set_time("train_step", sequence=env_steps)
+        for i, ep in enumerate(episodes):
+            log_strips(rec, f"goal{i:02d}", ep, flip)
+    rec.flush()
+    rec.disconnect()
+    os.replace(tmp, path)
 
 
 def record(run_dir: Path, out: Path | None, episodes: int, spawn: bool, seed: int = 0) -> Path:

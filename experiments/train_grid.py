@@ -52,6 +52,7 @@ class GridConfig(HierarchyParams):
     posterior_capacity: int = 4096  # recent rollouts only: early random-code data misleads
     posterior_every: int = 2
     eval_every: int = 250
+    record_training: bool = False  # training.rrd: each evaluation's greedy paths over env steps
 
     def validate(self) -> None:
         if self.codes < 1:
@@ -121,6 +122,7 @@ class GridTraining:
         self.iteration = 0
         self.wall_clock_s = 0.0
         self.history: list[dict] = []
+        self.snapshots: list = []  # (env steps, recorded greedy episodes) when recording
         self._window_returns: list[dict] = []
 
     # ----------------------------------------------------------------- schedule
@@ -158,12 +160,14 @@ class GridTraining:
         }
 
     def evaluate(self) -> dict:
-        row = {
-            "iteration": self.iteration,
-            "env_steps": self.iteration * self.config.n_envs,
-            "epsilon": self.epsilon(),
-            **self.measure()[1],
-        }
+        episodes, measures = self.measure()
+        env_steps = self.iteration * self.config.n_envs
+        row = {"iteration": self.iteration, "env_steps": env_steps, "epsilon": self.epsilon()}
+        row.update(measures)
+        if self.config.record_training:
+            from experiments.record import tabular_recorded
+
+            self.snapshots.append((env_steps, tabular_recorded(self, episodes)))
         for term in ("env", "posterior", "planner"):
             values = [r[term] for r in self._window_returns]
             row[f"train_return_{term}"] = float(np.mean(values)) if values else 0.0
@@ -238,6 +242,11 @@ def run(
     bar.close()
     summary = training.summary()
     write_json(run_dir / "metrics.json", summary)
+    if config.record_training:
+        from experiments.record import picture_of, write_training_recording
+
+        path = run_dir / "training.rrd"
+        write_training_recording(path, picture_of(training), training.snapshots, config.codes)
     if figures:
         from experiments import plots
 

@@ -78,6 +78,7 @@ class NeuralConfig(NeuralParams):
     target_update_interval: int = 500  # dqn only
     her_goals: int = 4  # flat_her: relabelled goals per transition
     step_cost: float = 0.0  # subtracted from every env reward, both methods (see StepCost)
+    record_training: bool = False  # training.rrd: each evaluation's greedy paths over env steps
     mass_scale: float = 1.0  # physics transfer: the point mass's mass, damping, actuator gear
     damping_scale: float = 1.0
     gear_scale: float = 1.0
@@ -129,6 +130,7 @@ class NeuralTraining:
         self.algo = algo_name(c, self.world)
         self.hierarchy = Hierarchy(self.world, c, seed=c.seed)
         self.history: list[dict] = []
+        self.snapshots: list = []  # (env steps, recorded greedy episodes) when recording
         self.wall_clock_s = 0.0
         self._episodes: list[dict] = []
         self.vec_env = DummyVecEnv([self._make_train_env])
@@ -245,7 +247,12 @@ class NeuralTraining:
 
     def evaluate(self) -> dict:
         row = {"env_steps": self.env_steps, "master_eps": self.hierarchy.master_eps}
-        row.update(self.measure())
+        episodes = self.greedy()
+        row.update(self.measure(episodes))
+        if self.config.record_training:
+            from experiments.record import neural_recorded
+
+            self.snapshots.append((self.env_steps, neural_recorded(self, episodes)))
         eps = self._episodes
         for term in ("env", "posterior", "planner"):
             values = [ep.get(term, 0.0) for ep in eps]
@@ -335,6 +342,7 @@ class NeuralTraining:
             "history": self.history,
             "wall_clock_s": self.wall_clock_s,
             "episodes": self._episodes,
+            "snapshots": self.snapshots,
         }
         torch.save(state, tmp / "state.pt")
         if final.exists():
@@ -348,7 +356,7 @@ class NeuralTraining:
         state = torch.load(ckpt / "state.pt", weights_only=False)
         self.hierarchy.load_state(state["hierarchy"])
         self.history, self.wall_clock_s = state["history"], state["wall_clock_s"]
-        self._episodes = state["episodes"]
+        self._episodes, self.snapshots = state["episodes"], state["snapshots"]
         self.model = ALGOS[self.algo].load(ckpt / "worker.zip", env=self.vec_env, device="cpu")
         self.model.load_replay_buffer(ckpt / "replay.pkl")
         self._attach(self.model)
@@ -444,6 +452,11 @@ def run(
         training.save(run_dir)  # SB3 takes one more gradient step after the last callback
     summary = training.summary()
     write_json(run_dir / "metrics.json", summary)
+    if c.record_training:
+        from experiments.record import picture_of, write_training_recording
+
+        path = run_dir / "training.rrd"
+        write_training_recording(path, picture_of(training), training.snapshots, c.codes)
     if figures:
         from experiments import plots
 

@@ -97,3 +97,13 @@ def test_bad_record_input_is_exit_2_with_nothing_written(grid_run, tmp_path, cap
     assert main(["record", str(grid_run), "--out", str(blocker / "x.rrd")]) == 2
     assert "cannot write" in capsys.readouterr().err
     assert not list(tmp_path.rglob("*.rrd")) and not list(grid_run.glob("*.rrd"))
+
+
+def test_recording_during_training_shows_every_evaluation(tmp_path):
+    argv = ["train", "grid", "--steps", "600", "--eval-every", "200", "--record-training"]
+    assert main([*argv, "--out", str(tmp_path), "--no-progress"]) == 0
+    data = read_rrd(tmp_path / "training.rrd")
+    strips = [b for p, bs in data.items() if p.startswith("/trajectories/goal") for b in bs]
+    steps = {v for b in strips for v in b.column("train_step").to_pylist()}
+    assert steps == {200 * 32, 400 * 32, 600 * 32}  # env steps = vector steps x 32 envs
+    assert "/trajectories/goal03" in data and "/world/walls" in data
