@@ -128,7 +128,3 @@ def from_dict(cls: type[C], values: dict[str, Any]) -> C:
     if validate is not None:
         validate()
     return config
-
-
-def to_dict(config) -> dict[str, Any]:
-    return dataclasses.asdict(config)

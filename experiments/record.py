@@ -365,6 +365,14 @@ def write_recording(
     rec.disconnect()
 
 
+def save_training_recording(training, run_dir: Path) -> Path:
+    """``training.rrd`` of a run that kept snapshots (``record_training = true``)."""
+    path = run_dir / "training.rrd"
+    picture = picture_of(training)
+    write_training_recording(path, picture, training.snapshots, training.config.codes)
+    return path
+
+
 def write_training_recording(
     path: Path, picture: WorldPicture, snapshots: list, n_codes: int
 ) -> None:

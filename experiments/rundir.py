@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import os
 import pickle
@@ -61,6 +62,25 @@ def load_checkpoint(run_dir: Path) -> Any:
         raise ConfigError(f"no {CHECKPOINT} in {str(run_dir)!r}; the run saved no checkpoint yet")
     with path.open("rb") as f:
         return pickle.load(f)
+
+
+def begin_run(out: Path, config) -> None:
+    """A fresh run directory holding the resolved config (called after validation)."""
+    prepare_out_dir(out)
+    (out / "metrics.jsonl").unlink(missing_ok=True)
+    write_json(out / "config.json", dataclasses.asdict(config))
+
+
+def rewrite_metrics(run_dir: Path, history: list[dict]) -> None:
+    """On resume: keep the metrics rows up to the checkpoint, drop the ones logged after it."""
+    (run_dir / "metrics.jsonl").unlink(missing_ok=True)
+    for row in history:
+        append_jsonl(run_dir / "metrics.jsonl", row)
+
+
+def format_summary(summary: dict, keys: tuple[str, ...], run_dir: Path) -> str:
+    lines = [f"{k:<30}{summary[k]}" for k in keys]
+    return "\n".join([*lines, f"run directory: {run_dir}"])
 
 
 def prepare_out_dir(out: Path) -> Path:

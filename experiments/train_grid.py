@@ -19,11 +19,13 @@ from agents.posterior import PosteriorTrainer, SnippetPosterior
 from agents.tabular import HierarchyParams, HierarchyRunner, TabularHierarchy, greedy_episodes
 from envs.grid import BatchedGridMaze, default_time_limit
 from envs.maze import DEFAULT_MAZE, MazeSpec, load_maze
-from experiments.config import ConfigError, to_dict
+from experiments import rundir
+from experiments.config import ConfigError
 from experiments.rundir import (
     append_jsonl,
+    begin_run,
     load_checkpoint,
-    prepare_out_dir,
+    rewrite_metrics,
     save_checkpoint,
     write_json,
 )
@@ -242,11 +244,10 @@ def run(
     bar.close()
     summary = training.summary()
     write_json(run_dir / "metrics.json", summary)
-    if config.record_training:
-        from experiments.record import picture_of, write_training_recording
+    if training.config.record_training:
+        from experiments.record import save_training_recording
 
-        path = run_dir / "training.rrd"
-        write_training_recording(path, picture_of(training), training.snapshots, config.codes)
+        save_training_recording(training, run_dir)
     if figures:
         from experiments import plots
 
@@ -254,26 +255,25 @@ def run(
     return summary
 
 
+SUMMARY_KEYS = (
+    "train_win_rate",
+    "median_path_ratio",
+    "single_code_share",
+    "posterior_accuracy",
+    "mutual_information_nats",
+    "mutual_information_max_nats",
+    "wall_clock_s",
+)
+
+
 def format_summary(summary: dict, run_dir: Path) -> str:
-    keys = (
-        "train_win_rate",
-        "median_path_ratio",
-        "single_code_share",
-        "posterior_accuracy",
-        "mutual_information_nats",
-        "mutual_information_max_nats",
-        "wall_clock_s",
-    )
-    lines = [f"{k:<30}{summary[k]}" for k in keys]
-    return "\n".join([*lines, f"run directory: {run_dir}"])
+    return rundir.format_summary(summary, SUMMARY_KEYS, run_dir)
 
 
 def start(config: GridConfig, out: Path) -> GridTraining:
     """Validate everything first, then create the run directory (nothing half-written)."""
     training = GridTraining(config)
-    prepare_out_dir(out)
-    (out / "metrics.jsonl").unlink(missing_ok=True)
-    write_json(out / "config.json", to_dict(config))
+    begin_run(out, config)
     return training
 
 
@@ -298,7 +298,5 @@ def resume_finished(run_dir: Path) -> GridTraining:
 def resume(run_dir: Path) -> GridTraining:
     """Load the last checkpoint; metrics rows logged after it are dropped (they are redone)."""
     training = load_grid_run(run_dir)
-    (run_dir / "metrics.jsonl").unlink(missing_ok=True)
-    for row in training.history:
-        append_jsonl(run_dir / "metrics.jsonl", row)
+    rewrite_metrics(run_dir, training.history)
     return training

@@ -37,8 +37,9 @@ from agents.neural import (
     NeuralParams,
 )
 from envs.goal_env import MultiGoalEnv, StepCost
-from experiments.config import ConfigError, from_dict, to_dict
-from experiments.rundir import append_jsonl, prepare_out_dir, read_json, write_json
+from experiments import rundir
+from experiments.config import ConfigError, from_dict
+from experiments.rundir import append_jsonl, begin_run, read_json, rewrite_metrics, write_json
 from experiments.worlds import (
     WORLDS,
     WorldSettings,
@@ -452,11 +453,10 @@ def run(
         training.save(run_dir)  # SB3 takes one more gradient step after the last callback
     summary = training.summary()
     write_json(run_dir / "metrics.json", summary)
-    if c.record_training:
-        from experiments.record import picture_of, write_training_recording
+    if training.config.record_training:
+        from experiments.record import save_training_recording
 
-        path = run_dir / "training.rrd"
-        write_training_recording(path, picture_of(training), training.snapshots, c.codes)
+        save_training_recording(training, run_dir)
     if figures:
         from experiments import plots
 
@@ -467,9 +467,7 @@ def run(
 def start(config: NeuralConfig, out: Path) -> NeuralTraining:
     """Validate everything first, then create the run directory (nothing half-written)."""
     training = NeuralTraining(config)
-    prepare_out_dir(out)
-    (out / "metrics.jsonl").unlink(missing_ok=True)
-    write_json(out / "config.json", to_dict(config))
+    begin_run(out, config)
     return training
 
 
@@ -488,23 +486,22 @@ def load_run(run_dir: Path, overrides: dict | None = None) -> NeuralTraining:
 def resume(run_dir: Path) -> NeuralTraining:
     """Continue from the last checkpoint; metrics rows logged after it are redone."""
     training = load_run(run_dir)
-    (run_dir / "metrics.jsonl").unlink(missing_ok=True)
-    for row in training.history:
-        append_jsonl(run_dir / "metrics.jsonl", row)
+    rewrite_metrics(run_dir, training.history)
     return training
 
 
+SUMMARY_KEYS = (
+    "train_win_rate",
+    "median_path_ratio",
+    "median_steps_to_goal",
+    "single_code_share",
+    "posterior_accuracy",
+    "mutual_information_nats",
+    "mutual_information_max_nats",
+    "env_steps",
+    "wall_clock_s",
+)
+
+
 def format_summary(summary: dict, run_dir: Path) -> str:
-    keys = (
-        "train_win_rate",
-        "median_path_ratio",
-        "median_steps_to_goal",
-        "single_code_share",
-        "posterior_accuracy",
-        "mutual_information_nats",
-        "mutual_information_max_nats",
-        "env_steps",
-        "wall_clock_s",
-    )
-    lines = [f"{k:<30}{summary[k]}" for k in keys]
-    return "\n".join([*lines, f"run directory: {run_dir}"])
+    return rundir.format_summary(summary, SUMMARY_KEYS, run_dir)
