@@ -4,7 +4,7 @@ PY     := $(VENV)/bin/python
 STAMP  := $(VENV)/.installed-stamp
 OUT    ?= runs/reproduce
 
-.PHONY: run test lint bench clean
+.PHONY: run test lint bench render-deps clean
 
 $(STAMP): pyproject.toml constraints.txt
 	test -x $(PY) || python3 -m venv $(VENV)
@@ -24,6 +24,14 @@ lint: $(STAMP)
 
 bench: $(STAMP)
 	$(VENV)/bin/ihrl bench grid --out runs/bench
+	$(VENV)/bin/ihrl bench point-maze --out runs/bench
+
+# Headless MuJoCo rendering (the hand's frame strips) needs EGL; training works without it.
+EGL_PACKAGES := libegl1 libegl-mesa0 libgl1-mesa-dri
+render-deps:
+	@dpkg -s $(EGL_PACKAGES) >/dev/null 2>&1 || { \
+	  if [ "$$(id -u)" = 0 ]; then apt-get install -y -q $(EGL_PACKAGES); \
+	  else echo "run: sudo apt-get install -y $(EGL_PACKAGES)"; fi; }
 
 clean:
 	rm -rf $(VENV) runs
