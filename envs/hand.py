@@ -9,15 +9,15 @@ set after the reset and the observation rebuilt.
 
 from __future__ import annotations
 
-import os
 from typing import Any, ClassVar
 
 import numpy as np
 
 from envs.goal_env import MultiGoalEnv
+from envs.headless import choose_headless_gl
 from envs.maze import MazeError
 
-os.environ.setdefault("MUJOCO_GL", "egl")
+choose_headless_gl()
 
 FINGERS = ("first", "middle", "ring", "little", "thumb")  # HandReach's fingertip order
 SUCCESS_DISTANCE = 0.01  # upstream's distance_threshold (metres, over all 15 numbers)

@@ -12,16 +12,16 @@ Both can scale the point's mass, joint damping and actuator gear (physics transf
 
 from __future__ import annotations
 
-import os
 from typing import Any, ClassVar
 
 import numpy as np
 from gymnasium import spaces
 
 from envs.goal_env import MultiGoalEnv
+from envs.headless import choose_headless_gl
 from envs.maze import Cell, MazeError, MazeSpec, load_maze
 
-os.environ.setdefault("MUJOCO_GL", "egl")  # headless: no X display on these machines
+choose_headless_gl()
 
 SUCCESS_RADIUS_MAZE = 0.45  # gymnasium-robotics' own threshold
 SUCCESS_RADIUS_ARENA = 0.03
