@@ -7,6 +7,7 @@ import dataclasses
 import tomllib
 import types
 import typing
+from argparse import SUPPRESS
 from pathlib import Path
 from typing import Any, TypeVar
 
@@ -38,7 +39,8 @@ def parse_point(text: str) -> list[float]:
 
 
 def add_config_args(parser: argparse.ArgumentParser, cls, skip: tuple[str, ...] = ()) -> None:
-    """One ``--flag`` per dataclass field; defaults stay None so only given flags override."""
+    """One ``--flag`` per dataclass field; absent flags leave no attribute, so only given
+    flags override (and --help shows the dataclass default, not None)."""
     group = parser.add_argument_group(f"{cls.__name__} (override a --config file)")
     hints = typing.get_type_hints(cls)
     for f in dataclasses.fields(cls):
@@ -49,18 +51,24 @@ def add_config_args(parser: argparse.ArgumentParser, cls, skip: tuple[str, ...] 
         default = f.default if f.default is not dataclasses.MISSING else f.default_factory()
         help_text = (f.metadata.get("help", "") + f" (default: {default})").strip()
         if kind is bool:
-            group.add_argument(flag, action=argparse.BooleanOptionalAction, help=help_text)
+            group.add_argument(
+                flag, action=argparse.BooleanOptionalAction, default=SUPPRESS, help=help_text
+            )
         elif typing.get_origin(kind) is list:
             (item,) = typing.get_args(kind)
             if typing.get_origin(item) is list:  # list of cells / points
                 (number,) = typing.get_args(item)
                 parse, meta = (parse_cell, "R,C") if number is int else (parse_point, "X,Y")
-                group.add_argument(flag, nargs="+", type=parse, metavar=meta, help=help_text)
+                group.add_argument(
+                    flag, nargs="+", type=parse, metavar=meta, default=SUPPRESS, help=help_text
+                )
             else:
-                group.add_argument(flag, nargs="+", type=item, help=help_text)
+                group.add_argument(flag, nargs="+", type=item, default=SUPPRESS, help=help_text)
         else:
             base = _optional_base(kind)
-            group.add_argument(flag, type=base, metavar=base.__name__.upper(), help=help_text)
+            group.add_argument(
+                flag, type=base, metavar=base.__name__.upper(), default=SUPPRESS, help=help_text
+            )
 
 
 def _optional_base(kind):
