@@ -357,7 +357,8 @@ class NeuralTraining:
         state = torch.load(ckpt / "state.pt", weights_only=False)
         self.hierarchy.load_state(state["hierarchy"])
         self.history, self.wall_clock_s = state["history"], state["wall_clock_s"]
-        self._episodes, self.snapshots = state["episodes"], state["snapshots"]
+        self._episodes = state["episodes"]
+        self.snapshots = state.get("snapshots", [])  # absent in checkpoints older than it
         self.model = ALGOS[self.algo].load(ckpt / "worker.zip", env=self.vec_env, device="cpu")
         self.model.load_replay_buffer(ckpt / "replay.pkl")
         self._attach(self.model)
