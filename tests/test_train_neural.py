@@ -144,3 +144,19 @@ def test_physics_transfer_reports_success_before_and_after_the_change(arena_run,
     assert result["physics"]["mass_scale"] == 3.0
     assert {"success_before_change", "success_after_change", "steps_to_recover"} <= set(result)
     assert json.loads((arena_run / "config.json").read_text())["mass_scale"] == 1.0
+
+
+@pytest.mark.parametrize(
+    "extra",
+    [
+        ["--algo", "ddpg", "--posterior-arch", "gru", "--window", "4", "--code-mode", "reselect"],
+        ["--posterior-arch", "conv", "--window", "3", "--worker-goal"],
+    ],
+)
+def test_ddpg_worker_recurrent_posterior_and_goal_conditioned_worker_run(tmp_path, extra):
+    argv = ["train", "point-arena", "--steps", "600", "--eval-every", "300"]
+    argv += ["--learning-starts", "200", "--net-arch", "16", "16", "--no-progress"]
+    assert main([*argv, *extra, "--out", str(tmp_path)]) == 0
+    config = json.loads((tmp_path / "config.json").read_text())
+    assert config["posterior_arch"] == extra[extra.index("--posterior-arch") + 1]
+    assert json.loads((tmp_path / "metrics.json").read_text())["env_steps"] == 600
