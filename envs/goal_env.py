@@ -75,6 +75,13 @@ class MultiGoalEnv(gym.Env, Generic[GoalT]):
         success = self.is_success(np.asarray(achieved_goal), np.asarray(desired_goal))
         return bool(success) if success.ndim == 0 else success
 
+    def goal_name(self, goal: Any) -> str:
+        """A short label for figures and tables: ``(r, c)`` for cells, rounded numbers else."""
+        arr = np.asarray(goal, dtype=float).reshape(-1)
+        if np.all(arr == np.round(arr)):
+            return str(tuple(int(v) for v in arr))
+        return "(" + ", ".join(f"{v:.2f}" for v in arr) + ")"
+
     def plot_xy(self, achieved_goal) -> np.ndarray:
         """Picture coordinates (x, y) of achieved goals, for figures and recordings."""
         return np.asarray(achieved_goal, dtype=np.float64)[..., :2]

@@ -118,6 +118,15 @@ class HandReach(MultiGoalEnv[np.ndarray]):
         truncated = self._t >= self.max_episode_steps and not success
         return obs, float(success), success, truncated, {"is_success": success}
 
+    def goal_name(self, goal: Any) -> str:
+        """``pinch <finger> #k``: which finger meets the thumb, and which of its targets."""
+        key = self._key(goal)
+        for i, g in enumerate(self.goals):
+            if self._key(g) == key:
+                finger = self.goal_fingers[i]
+                return f"pinch {finger} #{self.goal_fingers[:i].count(finger)}"
+        return super().goal_name(goal)
+
     def plot_xy(self, achieved_goal) -> np.ndarray:
         """The thumb tip's (x, y): the thumb travels to a different finger for each pinch."""
         return np.asarray(achieved_goal, dtype=np.float64)[..., 12:14]

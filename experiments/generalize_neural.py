@@ -15,7 +15,6 @@ import numpy as np
 
 from experiments.rundir import prepare_out_dir, write_json
 from experiments.train_neural import HierarchyCallback, load_run
-from experiments.worlds import goal_label
 
 
 @dataclass
@@ -56,10 +55,12 @@ def adapt(training, goals: list, config: AdaptConfig) -> list[tuple[int, float]]
 
 def adapt_to_goal(run_dir: Path, goal, config: AdaptConfig) -> dict:
     """Success of greedy episodes to ``goal`` before (step 0) and during adaptation."""
-    curve = adapt(load_run(run_dir), [goal], config)
+    training = load_run(run_dir)
+    name = training.eval_env.unwrapped.goal_name(goal)
+    curve = adapt(training, [goal], config)
     solved = [t for t, ok in curve if ok]
     return {
-        "goal": goal_label(goal),
+        "goal": name,
         "zero_shot_success": bool(curve[0][1]),
         "final_success": bool(curve[-1][1]),
         "steps_to_first_success": solved[0] if solved else None,

@@ -108,8 +108,6 @@ def tabular_recorded(training, records: list) -> list[RecordedEpisode]:
 
 def neural_recorded(training, greedy: list[dict]) -> list[RecordedEpisode]:
     """Neural-run greedy episodes as recorded episodes in the world's picture coordinates."""
-    from experiments.worlds import goal_label
-
     world = training.eval_env.unwrapped
     episodes = []
     for ep in greedy:
@@ -127,7 +125,7 @@ def neural_recorded(training, greedy: list[dict]) -> list[RecordedEpisode]:
                 log_q=log_q,
                 env_reward=reward,
                 goal=world.goal_point(ep["goal"]),
-                goal_label=goal_label(ep["goal"]),
+                goal_label=world.goal_name(ep["goal"]),
                 success=ep["success"],
                 fingertips=np.asarray(ep["positions"]).reshape(-1, 5, 3) if hand else None,
             )
@@ -144,8 +142,8 @@ def picture_of(training) -> WorldPicture:
     if spec is not None:
         return maze_picture(spec, world.train_goals, world.heldout_goals)
     if hasattr(world, "arena_half_width"):
-        return arena_picture(world)
-    return hand_picture(world)
+        return free_picture(world, arena_outline(world.arena_half_width))
+    return free_picture(world, None)  # the hand: goals at the thumb tip
 
 
 def grid_episodes(run_dir: Path, n: int, seed: int) -> tuple[WorldPicture, list, int]:
@@ -193,30 +191,19 @@ def maze_picture(spec, train_goals: list, heldout_goals: list) -> WorldPicture:
     return WorldPicture(walls, None, labelled(train_goals), labelled(heldout_goals), False)
 
 
-def arena_picture(world) -> WorldPicture:
-    from experiments.worlds import goal_label
-
-    h = world.arena_half_width
-    outline = np.array([[-h, -h], [h, -h], [h, h], [-h, h], [-h, -h]])
-    return WorldPicture(
-        None,
-        outline,
-        [(world.goal_point(g), goal_label(g)) for g in world.train_goals],
-        [(world.goal_point(g), goal_label(g)) for g in world.heldout_goals],
-        True,
-    )
-
-
-def hand_picture(world) -> WorldPicture:
-    """The hand: goals drawn at the thumb tip's (x, y), labelled by the pinching finger."""
-    fingers = dict(zip(map(world._key, world.goals), world.goal_fingers, strict=True))
+def free_picture(world, outline: np.ndarray | None) -> WorldPicture:
+    """Worlds without a maze (arena, hand): the goals' picture points and names."""
 
     def labelled(goals):
-        return [(world.goal_point(g), f"pinch {fingers[world._key(g)]}") for g in goals]
+        return [(world.goal_point(g), world.goal_name(g)) for g in goals]
 
     return WorldPicture(
-        None, None, labelled(world.train_goals), labelled(world.heldout_goals), True
+        None, outline, labelled(world.train_goals), labelled(world.heldout_goals), True
     )
+
+
+def arena_outline(half: float) -> np.ndarray:
+    return np.array([[-half, -half], [half, -half], [half, half], [-half, half], [-half, -half]])
 
 
 # --------------------------------------------------------------------- writing

@@ -43,7 +43,6 @@ from experiments.rundir import append_jsonl, begin_run, read_json, rewrite_metri
 from experiments.worlds import (
     WORLDS,
     WorldSettings,
-    goal_label,
     make_world,
     optimal_length,
     reset_options,
@@ -284,7 +283,7 @@ class NeuralTraining:
         episodes = self.greedy()
         m = self.measure(episodes)
         world: MultiGoalEnv = self.eval_env.unwrapped
-        goals = [goal_label(g) for g in world.train_goals]
+        goals = [world.goal_name(g) for g in world.train_goals]
         table = np.zeros((len(goals), self.config.codes), dtype=np.int64)
         for i, ep in enumerate(episodes):
             np.add.at(table[i], np.asarray(ep["codes"], dtype=np.int64), 1)

@@ -9,8 +9,6 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import Any
 
-import numpy as np
-
 from envs.goal_env import MultiGoalEnv
 from envs.maze import MazeError
 
@@ -97,10 +95,3 @@ def optimal_length(env: MultiGoalEnv, goal: Any) -> int | None:
         return None
     spec = env.spec_maze
     return int(spec.distances[spec.index(spec.starts[0]), spec.index(goal)])
-
-
-def goal_label(goal: Any) -> str:
-    arr = np.asarray(goal, dtype=float).reshape(-1)
-    if np.all(arr == np.round(arr)):
-        return str(tuple(int(v) for v in arr))
-    return "(" + ", ".join(f"{v:.2f}" for v in arr) + ")"
