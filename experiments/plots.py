@@ -167,10 +167,9 @@ def neural_figures(training, summary: dict, fig_dir: Path) -> None:
     fig.tight_layout()
     fig.savefig(fig_dir / "trajectories.png", dpi=110)
     plt.close(fig)
-    if summary["world"] == "hand":
+    if summary["world"] == "hand" and training.hierarchical:
         fingertip_table(summary, fig_dir / "fingertip_motion.png")
-        if training.hierarchical:
-            hand_frames(training, fig_dir)
+        hand_frames(training, fig_dir)
 
 
 def fingertip_table(summary: dict, path: Path) -> None:

@@ -198,13 +198,17 @@ class NeuralTraining:
         return int(self.model.num_timesteps)
 
     # ----------------------------------------------------------------- evaluation
-    def greedy(self, goals: list | None = None) -> list[dict]:
-        """One deterministic episode per goal (default: the training goals), from the start."""
+    def greedy(self, goals: list | None = None, code: int | None = None) -> list[dict]:
+        """One deterministic episode per goal (default: the training goals), from the start;
+        ``code`` forces the worker's code instead of the master's choice."""
         env = self.eval_env
         world: MultiGoalEnv = env.unwrapped
         episodes = []
         for goal in world.train_goals if goals is None else goals:
-            obs, _ = env.reset(options=reset_options(world, goal))
+            options = reset_options(world, goal)
+            if code is not None:
+                options["code"] = code
+            obs, _ = env.reset(options=options)
             positions = [np.asarray(obs["achieved_goal"]).copy()] if not self.hierarchical else []
             done, length, success = False, 0, False
             while not done:
@@ -317,15 +321,16 @@ class NeuralTraining:
         }
 
     def _world_extras(self, episodes: list[dict]) -> dict:
-        """World-specific tables: on the hand, how far each fingertip moves under each code."""
-        if self.config.world != "hand":
+        """World-specific tables. On the hand: how far each fingertip travels per episode when
+        the worker is driven by each code in turn (every training goal, code forced), so every
+        code gets a row, not only the ones the master picks."""
+        if self.config.world != "hand" or not self.hierarchical:
             return {}
         from envs.hand import FINGERS, fingertip_motion
 
+        forced = [ep for c in range(self.config.codes) for ep in self.greedy(code=c)]
         motion = fingertip_motion(
-            [ep["positions"] for ep in episodes],
-            [ep["codes"] for ep in episodes],
-            self.config.codes,
+            [ep["positions"] for ep in forced], [ep["codes"] for ep in forced], self.config.codes
         )
         return {"fingertips": list(FINGERS), "fingertip_motion_m_per_code": motion.tolist()}
 
