@@ -15,7 +15,6 @@ from __future__ import annotations
 
 from collections import deque
 from dataclasses import dataclass
-from typing import Any
 
 import gymnasium as gym
 import numpy as np
@@ -67,16 +66,6 @@ def snippet_token_size(env: gym.Env) -> int:
 
 def action_width(space: gym.Space) -> int:
     return int(space.n) if isinstance(space, spaces.Discrete) else int(np.prod(space.shape))
-
-
-def snippet_token(achieved_goal: np.ndarray, action: Any, space: gym.Space) -> np.ndarray:
-    if isinstance(space, spaces.Discrete):
-        act = np.zeros(space.n, dtype=np.float32)
-        act[int(action)] = 1.0
-    else:
-        act = np.asarray(action, dtype=np.float32).reshape(-1)
-    ag = np.asarray(achieved_goal, dtype=np.float32).reshape(-1)
-    return np.concatenate([ag, act, np.ones(1, dtype=np.float32)])
 
 
 class FeaturePosterior(nn.Module):
@@ -255,6 +244,8 @@ class CodeConditionedEnv(gym.Wrapper):
         self.observation_space = spaces.Dict(keys)
         self.finished: list[dict] = []
         self._obs: dict = {}
+        self._goal_dim = int(np.prod(inner["achieved_goal"].shape))
+        self._discrete = isinstance(env.action_space, spaces.Discrete)
 
     def _worker_obs(self, obs: dict) -> dict:
         out = {"observation": obs["observation"], "code": self._code}
@@ -285,23 +276,34 @@ class CodeConditionedEnv(gym.Wrapper):
         x0, code, ret, k = self._seg
         self.hierarchy.segments.append((x0, code, ret, k, master_input(obs), float(terminal)))
 
+    def _next_window(self, action) -> np.ndarray:
+        """A new (L, D) window: the old one shifted by a step, then (achieved goal, action, 1)."""
+        window = np.empty_like(self._window)
+        window[:-1] = self._window[1:]
+        token, g = window[-1], self._goal_dim
+        token[:g] = np.ravel(self._obs["achieved_goal"])
+        if self._discrete:
+            token[g:-1] = 0.0
+            token[g + int(action)] = 1.0
+        else:
+            token[g:-1] = np.ravel(action)
+        token[-1] = 1.0
+        return window
+
     def step(self, action):
         h, p = self.hierarchy, self.hierarchy.params
-        token = snippet_token(self._obs["achieved_goal"], action, h.action_space)
-        self._window = np.roll(self._window, -1, axis=0)
-        self._window[-1] = token
+        self._window = snippet = self._next_window(action)  # never mutated afterwards
         obs, env_reward, terminated, truncated, info = self.env.step(action)
         planner = -1.0 if self._code != self._prev_code else 0.0
         reward = float(env_reward) + p.lam * planner
-        snippet = self._window.copy()
-        info = {**info, "snippet": snippet, "code": self._code, "env_reward": env_reward}
+        info.update(snippet=snippet, code=self._code, env_reward=env_reward)
         seg = self._seg
         seg[2] += p.master_gamma ** seg[3] * reward
         seg[3] += 1
         ep = self._episode
         ep["env"] += float(env_reward)
         ep["planner"] += planner
-        ep["snippets"].append(info["snippet"])
+        ep["snippets"].append(snippet)
         ep["codes"].append(self._code)
         ep["positions"].append(np.asarray(obs["achieved_goal"]).copy())
         self._obs, self._t, self._prev_code = obs, self._t + 1, self._code
