@@ -178,8 +178,10 @@ def fingertip_table(summary: dict, path: Path) -> None:
     im = ax.imshow(motion, cmap="magma")
     ax.set_xticks(range(5), summary["fingertips"], fontsize=7)
     ax.set_yticks(range(len(motion)), [f"code {c}" for c in range(len(motion))], fontsize=7)
+    middle = (motion.min() + motion.max()) / 2
     for (i, j), v in np.ndenumerate(motion):
-        ax.text(j, i, f"{v:.1f}", ha="center", va="center", fontsize=6, color="w")
+        colour = "k" if v > middle else "w"  # readable on the bright cells too
+        ax.text(j, i, f"{v:.1f}", ha="center", va="center", fontsize=6, color=colour)
     ax.set_title("fingertip travel per episode under each code (cm)", fontsize=9)
     fig.colorbar(im, ax=ax, fraction=0.05)
     fig.tight_layout()
