@@ -67,8 +67,11 @@ def tiny_config(**overrides) -> train_neural.NeuralConfig:
     return from_dict(train_neural.NeuralConfig, {**values, **overrides})
 
 
-def test_interrupted_run_resumes_from_its_checkpoint(tmp_path):
-    training = train_neural.start(tiny_config(), tmp_path)
+@pytest.mark.parametrize(
+    "world", [{"world": "point-arena"}, {"world": "point-maze", "train_goals": [[1, 3], [3, 1]]}]
+)
+def test_interrupted_run_resumes_from_its_checkpoint(tmp_path, world):
+    training = train_neural.start(tiny_config(**world), tmp_path)
     assert train_neural.run(training, tmp_path, progress=False, stop_at=500) is None
     resumed = train_neural.resume(tmp_path)
     assert resumed.env_steps == 500 and len(resumed.history) == 1
