@@ -163,3 +163,14 @@ def test_ddpg_worker_recurrent_posterior_and_goal_conditioned_worker_run(tmp_pat
     config = json.loads((tmp_path / "config.json").read_text())
     assert config["posterior_arch"] == extra[extra.index("--posterior-arch") + 1]
     assert json.loads((tmp_path / "metrics.json").read_text())["env_steps"] == 600
+
+
+def test_same_seed_gives_identical_metrics(tmp_path):
+    summaries = []
+    for name in ("a", "b"):
+        out = tmp_path / name
+        train_neural.run(train_neural.start(tiny_config(seed=3), out), out, False, figures=False)
+        summary = json.loads((out / "metrics.json").read_text())
+        summary.pop("wall_clock_s")
+        summaries.append((summary, (out / "metrics.jsonl").read_text()))
+    assert summaries[0] == summaries[1]
