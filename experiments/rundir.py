@@ -71,6 +71,20 @@ def begin_run(out: Path, config) -> None:
     write_json(out / "config.json", dataclasses.asdict(config))
 
 
+def finish_run(training, run_dir: Path, draw_figures) -> dict:
+    """The end of every run: final summary to ``metrics.json``, ``training.rrd`` when the run
+    kept snapshots, then ``draw_figures(training, summary, fig_dir)`` (None: no figures)."""
+    summary = training.summary()
+    write_json(run_dir / "metrics.json", summary)
+    if training.config.record_training:
+        from experiments.record import save_training_recording
+
+        save_training_recording(training, run_dir)
+    if draw_figures is not None:
+        draw_figures(training, summary, run_dir / "figures")
+    return summary
+
+
 def rewrite_metrics(run_dir: Path, history: list[dict]) -> None:
     """On resume: keep the metrics rows up to the checkpoint, drop the ones logged after it."""
     (run_dir / "metrics.jsonl").unlink(missing_ok=True)

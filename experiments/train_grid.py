@@ -27,7 +27,6 @@ from experiments.rundir import (
     load_checkpoint,
     rewrite_metrics,
     save_checkpoint,
-    write_json,
 )
 
 CODE_MODES = ("fixed", "reselect")
@@ -242,17 +241,9 @@ def run(
             bar.close()
             return None
     bar.close()
-    summary = training.summary()
-    write_json(run_dir / "metrics.json", summary)
-    if training.config.record_training:
-        from experiments.record import save_training_recording
+    from experiments import plots
 
-        save_training_recording(training, run_dir)
-    if figures:
-        from experiments import plots
-
-        plots.training_figures(training, summary, run_dir / "figures")
-    return summary
+    return rundir.finish_run(training, run_dir, plots.training_figures if figures else None)
 
 
 SUMMARY_KEYS = (

@@ -39,7 +39,7 @@ from agents.neural import (
 from envs.goal_env import MultiGoalEnv, StepCost
 from experiments import rundir
 from experiments.config import ConfigError, from_dict
-from experiments.rundir import append_jsonl, begin_run, read_json, rewrite_metrics, write_json
+from experiments.rundir import append_jsonl, begin_run, read_json, rewrite_metrics
 from experiments.worlds import (
     WORLDS,
     WorldSettings,
@@ -456,17 +456,9 @@ def run(
         if training.env_steps < c.steps:
             return None
         training.save(run_dir)  # SB3 takes one more gradient step after the last callback
-    summary = training.summary()
-    write_json(run_dir / "metrics.json", summary)
-    if training.config.record_training:
-        from experiments.record import save_training_recording
+    from experiments import plots
 
-        save_training_recording(training, run_dir)
-    if figures:
-        from experiments import plots
-
-        plots.neural_figures(training, summary, run_dir / "figures")
-    return summary
+    return rundir.finish_run(training, run_dir, plots.neural_figures if figures else None)
 
 
 def start(config: NeuralConfig, out: Path) -> NeuralTraining:
