@@ -265,8 +265,9 @@ class CodeConditionedEnv(gym.Wrapper):
             self._code = int(forced)
         self._prev_code = self._code
         self._open_segment(obs)
-        self._episode = {"env": 0.0, "planner": 0.0, "snippets": [], "codes": [], "positions": []}
-        self._episode["positions"].append(np.asarray(obs["achieved_goal"]).copy())
+        self._episode = {"env": 0.0, "planner": 0.0, "snippets": [], "codes": []}
+        if not self.explore:  # evaluation episodes keep the path, for figures and recordings
+            self._episode["positions"] = [np.asarray(obs["achieved_goal"]).copy()]
         return self._worker_obs(obs), info
 
     def _open_segment(self, obs: dict) -> None:
@@ -305,7 +306,8 @@ class CodeConditionedEnv(gym.Wrapper):
         ep["planner"] += planner
         ep["snippets"].append(snippet)
         ep["codes"].append(self._code)
-        ep["positions"].append(np.asarray(obs["achieved_goal"]).copy())
+        if not self.explore:
+            ep["positions"].append(np.asarray(obs["achieved_goal"]).copy())
         self._obs, self._t, self._prev_code = obs, self._t + 1, self._code
         if terminated or truncated:
             if self.explore:

@@ -280,7 +280,6 @@ class NeuralTraining:
                 snippets = np.stack(ep.pop("snippets"))
                 bonus = self.hierarchy.intrinsic_reward(snippets, np.asarray(ep["codes"]))
                 ep["posterior"] = float(bonus.sum())
-                ep.pop("positions")
                 self._episodes.append(ep)
 
     def summary(self) -> dict:
