@@ -91,6 +91,11 @@ class EpisodeRecord:
     returns: dict[str, float] = field(default_factory=dict)
 
 
+def visited_states(spec, ep: EpisodeRecord) -> list[int]:
+    """Every state of the episode in order, including the one its last move led to."""
+    return [*ep.states, int(spec.transitions[ep.states[-1], ep.actions[-1]])]
+
+
 class HierarchyRunner:
     """Steps ``n`` batched grid envs with the hierarchy, composing rewards and learning online."""
 

@@ -28,14 +28,12 @@ def draw_maze(ax, spec: MazeSpec) -> None:
 
 def draw_paths(ax, spec: MazeSpec, episodes, n_codes: int, title: str) -> None:
     """Tabular greedy episodes (state ids) on the maze, coloured by code."""
+    from agents.tabular import visited_states
+
     draw_maze(ax, spec)
     cells = np.array(spec.free_cells)
     paths = [
-        (
-            cells[[*ep.states, *([ep.goal] if ep.success else [])]][:, ::-1],
-            ep.codes,
-            cells[ep.goal][::-1],
-        )
+        (cells[visited_states(spec, ep)][:, ::-1], ep.codes, cells[ep.goal][::-1])
         for ep in episodes
     ]
     sr, sc = spec.starts[0]

@@ -82,19 +82,19 @@ def run_kind(run_dir: Path) -> str:
 def tabular_recorded(training, records: list) -> list[RecordedEpisode]:
     """Tabular greedy episodes (state ids) as recorded episodes in (col, row) coordinates."""
     from agents.metrics import snippets_of
+    from agents.tabular import visited_states
 
     spec, window = training.spec, training.config.window
     cells = np.array(spec.free_cells, dtype=float)[:, ::-1]
     episodes = []
     for ep in records:
-        last = spec.transitions[ep.states[-1], ep.actions[-1]]
         states, actions, codes = snippets_of([ep], window)
         log_q = training.posterior.log_probs(training.posterior.tokens(states, actions))
         reward = np.zeros(len(codes))
         reward[-1] = float(ep.success)
         episodes.append(
             RecordedEpisode(
-                points=cells[[*ep.states, last]],
+                points=cells[visited_states(spec, ep)],
                 codes=codes,
                 log_q=log_q,
                 env_reward=reward,
