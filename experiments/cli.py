@@ -58,11 +58,9 @@ def build_parser() -> argparse.ArgumentParser:
     bench.add_argument("--out", default="runs/bench")
     bench.set_defaults(func=cmd_bench)
 
-    rec = sub.add_parser(
-        "record",
-        help="roll out a trained run and write a rerun recording (.rrd)",
-        formatter_class=argparse.ArgumentDefaultsHelpFormatter,
-    )
+    from experiments.commands import command_parser
+
+    rec = command_parser(sub, "record", "roll out a trained run and write a rerun recording (.rrd)")
     rec.add_argument("run_dir", help="a run directory (any world, tabular or neural)")
     rec.add_argument("--out", help="the .rrd file (default: RUN_DIR/trajectories.rrd)")
     rec.add_argument("--episodes", type=int, default=20, help="greedy episodes to record")

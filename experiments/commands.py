@@ -124,35 +124,44 @@ def cmd_reproduce(args: argparse.Namespace) -> None:
     reproduce.run(Path(args.out), maze=args.maze, seeds=args.seeds, budget=args.budget)
 
 
+def command_parser(subs: argparse._SubParsersAction, name: str, help_text: str):
+    """A sub-command whose --help shows every default."""
+    return subs.add_parser(
+        name, help=help_text, formatter_class=argparse.ArgumentDefaultsHelpFormatter
+    )
+
+
+def add_run_args(parser: argparse.ArgumentParser, config_help: str, out_help: str) -> None:
+    """The options every training command shares: config file, run directory, resume, bar."""
+    parser.add_argument("--config", help=config_help)
+    parser.add_argument("--out", help=out_help)
+    parser.add_argument(
+        "--resume", metavar="DIR", help="continue the run in DIR from its checkpoint"
+    )
+    parser.add_argument("--no-progress", action="store_true", help="no progress bar")
+
+
 def add_commands(sub: argparse._SubParsersAction) -> None:
     from experiments.train_grid import GridConfig
 
     train = sub.add_parser("train", help="train the hierarchy on a world")
     worlds = train.add_subparsers(dest="target", required=True, metavar="WORLD")
-    grid = worlds.add_parser(
-        "grid",
-        help="tabular hierarchy on a grid maze",
-        formatter_class=argparse.ArgumentDefaultsHelpFormatter,
+    grid = command_parser(worlds, "grid", "tabular hierarchy on a grid maze")
+    add_run_args(
+        grid, "shipped config name or TOML file", "run directory (default: runs/grid-MAZE-sSEED)"
     )
-    grid.add_argument("--config", help="shipped config name or TOML file")
-    grid.add_argument("--out", help="run directory (default: runs/grid-MAZE-sSEED)")
-    grid.add_argument("--resume", metavar="DIR", help="continue the run in DIR from its checkpoint")
-    grid.add_argument("--no-progress", action="store_true", help="no progress bar")
     add_config_args(grid, GridConfig)
     grid.set_defaults(func=cmd_train_grid)
 
     from experiments.train_neural import NeuralConfig
 
     for name, (world, default) in NEURAL_WORLDS.items():
-        neural = worlds.add_parser(
-            name,
-            help=f"neural hierarchy (SB3 worker) on the {world} world",
-            formatter_class=argparse.ArgumentDefaultsHelpFormatter,
+        neural = command_parser(worlds, name, f"neural hierarchy (SB3 worker) on the {world} world")
+        add_run_args(
+            neural,
+            f"shipped config name or TOML file ({default})",
+            f"run directory (default: runs/{name}-METHOD-sSEED)",
         )
-        neural.add_argument("--config", help=f"shipped config name or TOML file ({default})")
-        neural.add_argument("--out", help=f"run directory (default: runs/{name}-METHOD-sSEED)")
-        neural.add_argument("--resume", metavar="DIR", help="continue the run in DIR")
-        neural.add_argument("--no-progress", action="store_true", help="no progress bar")
         add_config_args(neural, NeuralConfig, skip=("world",))
         neural.set_defaults(func=cmd_train_neural)
 
@@ -160,11 +169,7 @@ def add_commands(sub: argparse._SubParsersAction) -> None:
 
     gen = sub.add_parser("generalize", help="adapt a trained run to unseen goals, all methods")
     gen_worlds = gen.add_subparsers(dest="world", required=True, metavar="WORLD")
-    ggrid = gen_worlds.add_parser(
-        "grid",
-        help="the generalisation protocol on a grid maze",
-        formatter_class=argparse.ArgumentDefaultsHelpFormatter,
-    )
+    ggrid = command_parser(gen_worlds, "grid", "the generalisation protocol on a grid maze")
     ggrid.add_argument("--run", metavar="DIR", help="a finished `ihrl train grid` run directory")
     ggrid.add_argument("--config", help="shipped config name or TOML file (when training)")
     ggrid.add_argument("--out", help="output directory (default: runs/generalize-grid)")
@@ -176,21 +181,15 @@ def add_commands(sub: argparse._SubParsersAction) -> None:
     from experiments.generalize_neural import AdaptConfig
 
     for name, (world, _) in NEURAL_WORLDS.items():
-        gneural = gen_worlds.add_parser(
-            name,
-            help=f"adapt a trained {world} run to its held-out goals",
-            formatter_class=argparse.ArgumentDefaultsHelpFormatter,
+        gneural = command_parser(
+            gen_worlds, name, f"adapt a trained {world} run to its held-out goals"
         )
         gneural.add_argument("--run", metavar="DIR", required=True, help="a finished run")
         gneural.add_argument("--out", help="output directory (default: RUN/generalize)")
         add_config_args(gneural, AdaptConfig)
         gneural.set_defaults(func=cmd_generalize_neural)
 
-    sw = sub.add_parser(
-        "sweep",
-        help="a neural config over seeds and methods, with held-out adaptation",
-        formatter_class=argparse.ArgumentDefaultsHelpFormatter,
-    )
+    sw = command_parser(sub, "sweep", "a neural config over seeds and methods, with adaptation")
     sw.add_argument("config", help="shipped config name or TOML file")
     sw.add_argument("--seeds", type=int, default=3)
     sw.add_argument("--methods", nargs="+", default=["ihrl", "flat_her"])
@@ -198,10 +197,8 @@ def add_commands(sub: argparse._SubParsersAction) -> None:
     sw.add_argument("--out", help="output directory (default: runs/sweep-CONFIG)")
     sw.set_defaults(func=cmd_sweep)
 
-    rep = sub.add_parser(
-        "reproduce",
-        help="the paper's experiments and the generalisation study, 5 seeds (make run)",
-        formatter_class=argparse.ArgumentDefaultsHelpFormatter,
+    rep = command_parser(
+        sub, "reproduce", "the paper's experiments and the generalisation study, 5 seeds (make run)"
     )
     rep.add_argument(
         "--maze", default="open", help="a maze with shipped MAZE_4goals/_8goals configs"
