@@ -14,7 +14,6 @@ one-hot encodes the ``code`` key), and extended only through SB3's own seams:
 from __future__ import annotations
 
 from collections import deque
-from dataclasses import dataclass
 
 import gymnasium as gym
 import numpy as np
@@ -23,39 +22,8 @@ from gymnasium import spaces
 from stable_baselines3.common.buffers import DictReplayBuffer
 from torch import nn
 
+from agents.params import NeuralParams, PosteriorArch
 from agents.rewards import posterior_reward
-
-POSTERIOR_ARCHS = ("mlp", "conv", "gru")
-CODE_MODES = ("fixed", "reselect")
-
-
-@dataclass
-class NeuralParams:
-    """The hierarchy's hyper-parameters (a slice of every neural experiment config)."""
-
-    codes: int = 4
-    window: int = 1
-    code_mode: str = "fixed"  # "fixed": one code per episode; "reselect": every m steps
-    reselect_every: int = 10
-    beta: float = 0.1
-    lam: float = 0.1
-    posterior_arch: str = "mlp"  # mlp | conv (1-D convolution over the window) | gru
-    posterior_hidden: int = 64
-    posterior_lr: float = 1e-3
-    posterior_batch: int = 256
-    posterior_recent: int = 20_000  # train on the newest transitions: old codes meant other things
-    posterior_every: int = 4  # env steps between posterior updates
-    master_hidden: int = 64
-    master_lr: float = 1e-3
-    master_gamma: float = 0.99
-    master_update_every: int = 1000  # env steps between master updates (the slower timescale)
-    master_grad_steps: int = 50
-    master_batch: int = 128
-    master_capacity: int = 2000  # segments kept for the master's regression
-    master_eps_start: float = 1.0
-    master_eps_end: float = 0.05
-    master_eps_fraction: float = 0.5  # share of training over which master exploration decays
-    worker_goal: bool = False  # also show the goal to the worker (off, as in the paper)
 
 
 def snippet_token_size(env: gym.Env) -> int:
@@ -73,10 +41,8 @@ class FeaturePosterior(nn.Module):
 
     def __init__(self, token_size: int, window: int, n_codes: int, arch: str, hidden: int):
         super().__init__()
-        if arch not in POSTERIOR_ARCHS:
-            raise ValueError(
-                f"posterior_arch {arch!r} unknown; choose one of {', '.join(POSTERIOR_ARCHS)}"
-            )
+        if arch not in PosteriorArch.__args__:
+            raise ValueError(f"posterior_arch {arch!r} unknown; choose one of {PosteriorArch}")
         self.arch, self.window, self.n_codes = arch, window, n_codes
         if arch == "mlp":
             self.body = nn.Sequential(

@@ -69,6 +69,22 @@ class PosteriorTrainer:
         self.head = (self.head + len(codes)) % self.capacity
         self.size = min(self.size + len(codes), self.capacity)
 
+    def state(self) -> dict:
+        return {
+            "tokens": self.tokens,
+            "codes": self.codes,
+            "size": self.size,
+            "head": self.head,
+            "optimizer": self.optimizer.state_dict(),
+            "posterior": self.posterior.state_dict(),
+        }
+
+    def load_state(self, state: dict) -> None:
+        self.tokens, self.codes = state["tokens"], state["codes"]
+        self.size, self.head = state["size"], state["head"]
+        self.posterior.load_state_dict(state["posterior"])
+        self.optimizer.load_state_dict(state["optimizer"])
+
     def train_step(self) -> float:
         """One Adam step on a random minibatch; returns the cross-entropy (nats)."""
         idx = self.rng.integers(self.size, size=min(self.batch_size, self.size))

@@ -6,33 +6,17 @@ protocol adapts an independent copy per unseen goal, all stepped together in one
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass, field
 
 import numpy as np
 
+from agents.params import TabularParams
 from agents.posterior import PosteriorTrainer, SnippetPosterior
 from agents.rewards import RewardTerms, planner_reward, posterior_reward
 from envs.grid import BatchedGridMaze
 
 TERMS = ("env", "posterior", "planner")
-
-
-@dataclass
-class HierarchyParams:
-    """The agent's hyper-parameters (a slice of the experiment config)."""
-
-    codes: int = 4
-    window: int = 1
-    code_mode: str = "fixed"  # "fixed": one code per episode; "reselect": every m steps
-    reselect_every: int = 4
-    beta: float = 0.01
-    lam: float = 0.05
-    gamma: float = 0.95
-    worker_lr: float = 0.5
-    master_lr: float = 0.3
-    master_update_every: int = 4  # vector steps between master updates (slower timescale)
-    master_init: float = 1.0  # optimistic (the best env return): every code gets tried per goal
-    worker_init: float = 1.0  # optimistic: a fresh code explores systematically, not by random walk
 
 
 class TabularHierarchy:
@@ -52,6 +36,15 @@ class TabularHierarchy:
         self.worker_q = np.full((copies, n_states, n_codes, n_actions), worker_init)
         self.worker_visits = np.zeros((copies, n_states, n_codes, n_actions), dtype=np.int64)
         self.seen_next = np.full((n_states, n_actions), -1, dtype=np.int64)
+
+    TABLES = ("master_q", "worker_q", "worker_visits", "seen_next")
+
+    def state(self) -> dict:
+        return {name: getattr(self, name) for name in self.TABLES}
+
+    def load_state(self, state: dict) -> None:
+        for name in self.TABLES:
+            setattr(self, name, state[name])
 
     def replicate(self, copies: int) -> TabularHierarchy:
         """``copies`` independent clones of copy 0 (one per goal to adapt on)."""
@@ -103,7 +96,7 @@ class HierarchyRunner:
         self,
         agent: TabularHierarchy,
         env: BatchedGridMaze,
-        params: HierarchyParams,
+        params: TabularParams,
         posterior: SnippetPosterior | None,
         rng: np.random.Generator,
         goal_pool: np.ndarray,
@@ -140,6 +133,38 @@ class HierarchyRunner:
         self.seg_len = np.zeros(n, dtype=np.int64)
         self.ep_terms = np.zeros((n, 3))
         self._traces: list[list[tuple[int, int, int]]] = [[] for _ in range(n)]
+
+    EPISODE_STATE = (
+        "t",
+        "codes",
+        "hist_s",
+        "hist_a",
+        "seg_start",
+        "seg_code",
+        "seg_return",
+        "seg_len",
+        "ep_terms",
+    )
+
+    def state(self) -> dict:
+        """The episodes in progress and the segments not yet learned from (exact resume)."""
+        return {
+            **{name: getattr(self, name) for name in self.EPISODE_STATE},
+            "segments": list(self._segments),
+            "vector_steps": self._vector_steps,
+            "traces": self._traces,
+            "episodes": [dataclasses.asdict(ep) for ep in self.episodes],
+            "env": self.env.state(),
+        }
+
+    def load_state(self, state: dict) -> None:
+        for name in self.EPISODE_STATE:
+            setattr(self, name, state[name])
+        self._segments = list(state["segments"])
+        self._vector_steps = state["vector_steps"]
+        self._traces = [[tuple(step) for step in trace] for trace in state["traces"]]
+        self.episodes = [EpisodeRecord(**ep) for ep in state["episodes"]]
+        self.env.load_state(state["env"])
 
     def _draw_goals(self, k: int) -> np.ndarray:
         return self.goal_pool[self.rng.integers(len(self.goal_pool), size=k)]
@@ -283,7 +308,7 @@ def greedy_episodes(
     agent: TabularHierarchy,
     spec,
     goals: np.ndarray,
-    params: HierarchyParams,
+    params: TabularParams,
     posterior: SnippetPosterior | None,
     max_steps: int,
     copy_of_env: np.ndarray | None = None,

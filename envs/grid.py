@@ -15,11 +15,6 @@ ObsMode = Literal["index", "coords", "onehot"]
 OBS_MODES: tuple[str, ...] = ("index", "coords", "onehot")
 
 
-def default_time_limit(spec: MazeSpec) -> int:
-    """Generous but finite: four times the longest shortest path, at least 50 steps."""
-    return max(50, 4 * int(spec.distances.max()))
-
-
 def encode_states(spec: MazeSpec, obs_mode: str) -> tuple[gym.Space, list]:
     """Observation space and the per-state encodings (state index, (row, col) in [0,1], one-hot)."""
     n = spec.n_states
@@ -62,7 +57,7 @@ class GridMaze(MultiGoalEnv[Cell]):
             {"observation": space, "achieved_goal": space, "desired_goal": space}
         )
         self.action_space = spaces.Discrete(len(MOVES))
-        self.max_episode_steps = max_episode_steps or default_time_limit(spec)
+        self.max_episode_steps = max_episode_steps or spec.default_time_limit()
         self.render_mode = render_mode
         self.goals = list(spec.free_cells)
         self.set_train_goals(train_goals or list(spec.goals) or [spec.free_cells[-1]])
@@ -166,7 +161,7 @@ class BatchedGridMaze:
     ) -> None:
         self.spec = load_maze(maze)
         self.n = n
-        self.max_episode_steps = max_episode_steps or default_time_limit(self.spec)
+        self.max_episode_steps = max_episode_steps or self.spec.default_time_limit()
         self.rng = np.random.default_rng(seed)
         self._next_flat = np.ascontiguousarray(self.spec.transitions.reshape(-1))
         self._starts = np.array([self.spec.index(c) for c in self.spec.starts], dtype=np.int64)
@@ -183,6 +178,19 @@ class BatchedGridMaze:
         self.states[:] = self._as_indices(starts)
         self.t[:] = 0
         return self.states.copy()
+
+    def state(self) -> dict:
+        """Everything that changes while stepping (for exact resume)."""
+        return {
+            "states": self.states,
+            "goals": self.goals,
+            "t": self.t,
+            "rng": self.rng.bit_generator.state,
+        }
+
+    def load_state(self, state: dict) -> None:
+        self.states[:], self.goals[:], self.t[:] = state["states"], state["goals"], state["t"]
+        self.rng.bit_generator.state = state["rng"]
 
     def _as_indices(self, cells_or_ids) -> np.ndarray:
         arr = np.asarray(cells_or_ids, dtype=np.int64)

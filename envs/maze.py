@@ -13,8 +13,6 @@ from functools import cached_property
 from pathlib import Path
 
 import numpy as np
-from scipy.sparse import csr_matrix
-from scipy.sparse.csgraph import shortest_path
 
 Cell = tuple[int, int]
 
@@ -187,11 +185,24 @@ class MazeSpec:
         return (r, c)
 
     def check_reachable(self, goal: Cell) -> None:
-        if not any(self.distance(s, goal) >= 0 for s in self.starts):
+        if not self.reachable_from_starts[self.index(goal)]:
             raise MazeError(
                 f"goal {goal} cannot be reached from any start cell of maze {self.name!r}; "
                 "pick a goal in the start's connected region"
             )
+
+    @cached_property
+    def reachable_from_starts(self) -> np.ndarray:
+        """(n_states,) mask of the states some start reaches: one BFS, not the all-pairs
+        table (which a goal check on a large maze should not pay for)."""
+        seen = np.zeros(self.n_states, dtype=bool)
+        frontier = [self.index(s) for s in self.starts]
+        seen[frontier] = True
+        while frontier:
+            nxt = np.unique(self.transitions[frontier])
+            frontier = nxt[~seen[nxt]].tolist()
+            seen[frontier] = True
+        return seen
 
     @cached_property
     def transitions(self) -> np.ndarray:
@@ -208,9 +219,16 @@ class MazeSpec:
         r, c = cell
         return [(r + dr, c + dc) for dr, dc in MOVES if self.is_free((r + dr, c + dc))]
 
+    def default_time_limit(self) -> int:
+        """Generous but finite: four times the longest shortest path, at least 50 steps."""
+        return max(50, 4 * int(self.distances.max()))
+
     @cached_property
     def distances(self) -> np.ndarray:
         """(n_states, n_states) BFS shortest-path lengths in moves; -1 where unreachable."""
+        from scipy.sparse import csr_matrix  # here, not at the top: `ihrl mazes` stays light
+        from scipy.sparse.csgraph import shortest_path
+
         n = self.n_states
         src = np.repeat(np.arange(n), len(MOVES))
         dst = self.transitions.reshape(-1)

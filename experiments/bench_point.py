@@ -21,7 +21,8 @@ from stable_baselines3.common.buffers import DictReplayBuffer
 from stable_baselines3.common.monitor import Monitor
 from stable_baselines3.common.vec_env import DummyVecEnv
 
-from agents.neural import CodeConditionedEnv, Hierarchy, IntrinsicReplayBuffer, NeuralParams
+from agents.neural import CodeConditionedEnv, Hierarchy, IntrinsicReplayBuffer
+from agents.params import NeuralParams
 from envs.point import PointMaze
 
 

@@ -7,6 +7,7 @@ import sys
 from pathlib import Path
 
 from envs.maze import MazeError, builtin_names, load_maze
+from experiments.commands import add_commands, command_parser
 from experiments.config import ConfigError
 
 USAGE_ERRORS = (MazeError, ConfigError)
@@ -25,7 +26,11 @@ def cmd_mazes(args: argparse.Namespace) -> None:
 
 
 def cmd_bench(args: argparse.Namespace) -> None:
-    if args.world == "grid":
+    if args.world == "cli":
+        from experiments import bench_cli
+
+        bench_cli.run(Path(args.out))
+    elif args.world == "grid":
         from experiments import bench_grid
 
         bench_grid.run(Path(args.out), maze=args.maze or "four_rooms")
@@ -42,23 +47,32 @@ def cmd_record(args: argparse.Namespace) -> None:
     print(f"written {path} ({args.episodes} episodes); open it with: rerun {path}")
 
 
+class OneLineErrors(argparse.ArgumentParser):
+    """A usage error is one line on stderr naming the problem and where to look, exit 2."""
+
+    def error(self, message: str):
+        self.exit(2, f"{self.prog}: error: {message} (see {self.prog} --help)\n")
+
+
 def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(
+    parser = OneLineErrors(
         prog="ihrl", description="Interpretable hierarchical reinforcement learning."
     )
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
 
-    mazes = sub.add_parser("mazes", help="list and print the built-in maze layouts")
+    mazes = command_parser(sub, "mazes", "list and print the built-in maze layouts")
     mazes.add_argument("names", nargs="*", help="layouts to print (default: all)")
     mazes.set_defaults(func=cmd_mazes)
 
-    bench = sub.add_parser("bench", help="speed benchmarks, written to JSON")
-    bench.add_argument("world", choices=["grid", "point-maze"])
+    bench = command_parser(sub, "bench", "speed benchmarks against a baseline, written to JSON")
+    bench.add_argument(
+        "world",
+        choices=["grid", "point-maze", "cli"],
+        help="grid / point-maze: env and learner speed; cli: start-up time and memory",
+    )
     bench.add_argument("--maze", help="maze to step (default: four_rooms / u_maze)")
-    bench.add_argument("--out", default="runs/bench")
+    bench.add_argument("--out", default="runs/bench", help="directory of the JSON result")
     bench.set_defaults(func=cmd_bench)
-
-    from experiments.commands import command_parser
 
     rec = command_parser(sub, "record", "roll out a trained run and write a rerun recording (.rrd)")
     rec.add_argument("run_dir", help="a run directory (any world, tabular or neural)")
@@ -67,15 +81,16 @@ def build_parser() -> argparse.ArgumentParser:
     rec.add_argument("--spawn", action="store_true", help="open the rerun viewer afterwards")
     rec.set_defaults(func=cmd_record)
 
-    from experiments import commands
-
-    commands.add_commands(sub)
+    add_commands(sub)
     return parser
 
 
 def main(argv: list[str] | None = None) -> int:
     parser = build_parser()
-    args = parser.parse_args(argv)
+    try:
+        args = parser.parse_args(argv)
+    except SystemExit as exc:  # --help (0) or a usage error (2), already printed
+        return int(exc.code or 0)
     try:
         args.func(args)
     except USAGE_ERRORS as exc:

@@ -6,6 +6,8 @@ import argparse
 from pathlib import Path
 
 from experiments.config import ConfigError, add_config_args, build_config
+from experiments.settings import AdaptConfig, GeneralizeConfig, GridConfig, Method, NeuralConfig
+from experiments.worlds import check_maze_goals
 
 CONFIG_DIR = Path(__file__).with_name("configs")
 
@@ -24,13 +26,16 @@ def config_path(name: str | None) -> Path | None:
 
 
 def cmd_train_grid(args: argparse.Namespace) -> None:
-    from experiments import train_grid
-
     if args.resume:
+        from experiments import train_grid
+
         run_dir = Path(args.resume)
         training = train_grid.resume(run_dir)
     else:
-        config = build_config(train_grid.GridConfig, config_path(args.config), args)
+        config = build_config(GridConfig, config_path(args.config), args)
+        config.resolve_maze()  # maze and goal errors before the trainer's imports
+        from experiments import train_grid
+
         run_dir = Path(args.out or f"runs/grid-{Path(config.maze).stem}-s{config.seed}")
         training = train_grid.start(config, run_dir)
     try:
@@ -49,15 +54,18 @@ NEURAL_WORLDS = {  # sub-command -> (world, default shipped config)
 
 
 def cmd_train_neural(args: argparse.Namespace) -> None:
-    from experiments import train_neural
-
     if args.resume:
+        from experiments import train_neural
+
         run_dir = Path(args.resume)
         training = train_neural.resume(run_dir)
     else:
         world, default = NEURAL_WORLDS[args.target]
         path = config_path(args.config or default)
-        config = build_config(train_neural.NeuralConfig, path, args, fixed={"world": world})
+        config = build_config(NeuralConfig, path, args, fixed={"world": world})
+        check_maze_goals(config.world_settings())  # before torch, SB3 and MuJoCo load
+        from experiments import train_neural
+
         run_dir = Path(args.out or f"runs/{args.target}-{config.method}-s{config.seed}")
         training = train_neural.start(config, run_dir)
     try:
@@ -72,7 +80,7 @@ def cmd_train_neural(args: argparse.Namespace) -> None:
 def cmd_generalize_neural(args: argparse.Namespace) -> None:
     from experiments import generalize_neural as gn
 
-    config = build_config(gn.AdaptConfig, None, args)
+    config = build_config(AdaptConfig, None, args)
     if config.physics_changed:
         print(gn.format_transfer(gn.transfer(Path(args.run), config, args.out)))
     else:
@@ -98,7 +106,7 @@ def train_or_load(args: argparse.Namespace, out: Path):
 
     if args.run:
         return train_grid.resume_finished(Path(args.run))
-    config = build_config(train_grid.GridConfig, config_path(args.config), args)
+    config = build_config(GridConfig, config_path(args.config), args)
     training = train_grid.start(config, out / "train")
     train_grid.run(training, out / "train", progress=not args.no_progress)
     return training
@@ -107,7 +115,7 @@ def train_or_load(args: argparse.Namespace, out: Path):
 def cmd_generalize_grid(args: argparse.Namespace) -> None:
     from experiments import generalize_grid as gg
 
-    gen = build_config(gg.GeneralizeConfig, None, args)
+    gen = build_config(GeneralizeConfig, None, args)
     out = Path(args.out or "runs/generalize-grid")
     training = train_or_load(args, out)
     result = gg.run_protocol(training, gen, out)
@@ -124,10 +132,20 @@ def cmd_reproduce(args: argparse.Namespace) -> None:
     reproduce.run(Path(args.out), maze=args.maze, seeds=args.seeds, budget=args.budget)
 
 
+class DefaultsFormatter(argparse.ArgumentDefaultsHelpFormatter):
+    """Shows a default where there is one to show (not None, not a flag's False), once."""
+
+    def _get_help_string(self, action: argparse.Action) -> str:
+        text = action.help or ""
+        if "(default:" in text or action.default in (None, False, argparse.SUPPRESS):
+            return text
+        return super()._get_help_string(action)
+
+
 def command_parser(subs: argparse._SubParsersAction, name: str, help_text: str):
-    """A sub-command whose --help shows every default."""
+    """A sub-command whose --help describes every option and shows its default."""
     return subs.add_parser(
-        name, help=help_text, formatter_class=argparse.ArgumentDefaultsHelpFormatter
+        name, help=help_text, description=help_text, formatter_class=DefaultsFormatter
     )
 
 
@@ -142,8 +160,6 @@ def add_run_args(parser: argparse.ArgumentParser, config_help: str, out_help: st
 
 
 def add_commands(sub: argparse._SubParsersAction) -> None:
-    from experiments.train_grid import GridConfig
-
     train = sub.add_parser("train", help="train the hierarchy on a world")
     worlds = train.add_subparsers(dest="target", required=True, metavar="WORLD")
     grid = command_parser(worlds, "grid", "tabular hierarchy on a grid maze")
@@ -152,8 +168,6 @@ def add_commands(sub: argparse._SubParsersAction) -> None:
     )
     add_config_args(grid, GridConfig)
     grid.set_defaults(func=cmd_train_grid)
-
-    from experiments.train_neural import NeuralConfig
 
     for name, (world, default) in NEURAL_WORLDS.items():
         neural = command_parser(worlds, name, f"neural hierarchy (SB3 worker) on the {world} world")
@@ -164,8 +178,6 @@ def add_commands(sub: argparse._SubParsersAction) -> None:
         )
         add_config_args(neural, NeuralConfig, skip=("world",))
         neural.set_defaults(func=cmd_train_neural)
-
-    from experiments.generalize_grid import GeneralizeConfig
 
     gen = sub.add_parser("generalize", help="adapt a trained run to unseen goals, all methods")
     gen_worlds = gen.add_subparsers(dest="world", required=True, metavar="WORLD")
@@ -178,8 +190,6 @@ def add_commands(sub: argparse._SubParsersAction) -> None:
     add_config_args(ggrid, GridConfig)
     ggrid.set_defaults(func=cmd_generalize_grid)
 
-    from experiments.generalize_neural import AdaptConfig
-
     for name, (world, _) in NEURAL_WORLDS.items():
         gneural = command_parser(
             gen_worlds, name, f"adapt a trained {world} run to its held-out goals"
@@ -191,8 +201,14 @@ def add_commands(sub: argparse._SubParsersAction) -> None:
 
     sw = command_parser(sub, "sweep", "a neural config over seeds and methods, with adaptation")
     sw.add_argument("config", help="shipped config name or TOML file")
-    sw.add_argument("--seeds", type=int, default=3)
-    sw.add_argument("--methods", nargs="+", default=["ihrl", "flat_her"])
+    sw.add_argument("--seeds", type=int, default=3, help="seeds per method (0, 1, ...)")
+    sw.add_argument(
+        "--methods",
+        nargs="+",
+        default=["ihrl", "flat_her"],
+        choices=Method.__args__,
+        help="methods to train on the same config, budget and seeds",
+    )
     sw.add_argument("--adapt-steps", type=int, default=10_000, help="0: no adaptation")
     sw.add_argument("--out", help="output directory (default: runs/sweep-CONFIG)")
     sw.set_defaults(func=cmd_sweep)
@@ -203,7 +219,7 @@ def add_commands(sub: argparse._SubParsersAction) -> None:
     rep.add_argument(
         "--maze", default="open", help="a maze with shipped MAZE_4goals/_8goals configs"
     )
-    rep.add_argument("--seeds", type=int, default=5)
+    rep.add_argument("--seeds", type=int, default=5, help="seeds per config (0, 1, ...)")
     rep.add_argument("--budget", type=int, default=100, help="adaptation episodes per unseen goal")
-    rep.add_argument("--out", default="runs/reproduce")
+    rep.add_argument("--out", default="runs/reproduce", help="output directory")
     rep.set_defaults(func=cmd_reproduce)

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
+import math
 import tomllib
 import types
 import typing
@@ -38,9 +39,22 @@ def parse_point(text: str) -> list[float]:
     return values
 
 
+def field_help(f: dataclasses.Field, default: Any) -> str:
+    """The field's description, its range and its default, for ``--help``."""
+    rule = range_rule(f.metadata)
+    return f"{f.metadata.get('help', '')}{f'; {rule}' if rule else ''} (default: {default})"
+
+
+def literal_choices(kind) -> tuple | None:
+    """The allowed values of a ``Literal[...]`` type (or a list of one), else None."""
+    if typing.get_origin(kind) is list:
+        (kind,) = typing.get_args(kind)
+    return typing.get_args(kind) if typing.get_origin(kind) is typing.Literal else None
+
+
 def add_config_args(parser: argparse.ArgumentParser, cls, skip: tuple[str, ...] = ()) -> None:
-    """One ``--flag`` per dataclass field; absent flags leave no attribute, so only given
-    flags override (and --help shows the dataclass default, not None)."""
+    """One ``--flag`` per dataclass field, described, with its choices and default; absent
+    flags leave no attribute, so only given flags override a config file."""
     group = parser.add_argument_group(f"{cls.__name__} (override a --config file)")
     hints = typing.get_type_hints(cls)
     for f in dataclasses.fields(cls):
@@ -49,26 +63,26 @@ def add_config_args(parser: argparse.ArgumentParser, cls, skip: tuple[str, ...] 
         flag = "--" + f.name.replace("_", "-")
         kind = hints[f.name]
         default = f.default if f.default is not dataclasses.MISSING else f.default_factory()
-        help_text = (f.metadata.get("help", "") + f" (default: {default})").strip()
+        common = {"default": SUPPRESS, "help": field_help(f, default)}
+        choices = literal_choices(kind)
         if kind is bool:
-            group.add_argument(
-                flag, action=argparse.BooleanOptionalAction, default=SUPPRESS, help=help_text
-            )
+            group.add_argument(flag, action=argparse.BooleanOptionalAction, **common)
         elif typing.get_origin(kind) is list:
             (item,) = typing.get_args(kind)
             if typing.get_origin(item) is list:  # list of cells / points
                 (number,) = typing.get_args(item)
                 parse, meta = (parse_cell, "R,C") if number is int else (parse_point, "X,Y")
-                group.add_argument(
-                    flag, nargs="+", type=parse, metavar=meta, default=SUPPRESS, help=help_text
-                )
+                group.add_argument(flag, nargs="+", type=parse, metavar=meta, **common)
+            elif choices:
+                group.add_argument(flag, nargs="+", choices=choices, **common)
             else:
-                group.add_argument(flag, nargs="+", type=item, default=SUPPRESS, help=help_text)
+                meta = item.__name__.upper()
+                group.add_argument(flag, nargs="+", type=item, metavar=meta, **common)
+        elif choices:
+            group.add_argument(flag, choices=choices, **common)
         else:
             base = _optional_base(kind)
-            group.add_argument(
-                flag, type=base, metavar=base.__name__.upper(), default=SUPPRESS, help=help_text
-            )
+            group.add_argument(flag, type=base, metavar=base.__name__.upper(), **common)
 
 
 def _optional_base(kind):
@@ -118,21 +132,72 @@ def read_toml(path: str | Path, names: set[str]) -> dict[str, Any]:
 
 
 def from_dict(cls: type[C], values: dict[str, Any]) -> C:
-    names = {f.name for f in dataclasses.fields(cls)}
-    unknown = sorted(set(values) - names)
+    """The dataclass from ``values``, every value checked against its field first: the type
+    strictly (no float for an int, no string for a bool), finiteness, the declared range, the
+    choices of a ``Literal``; then the class's own cross-field ``validate()``."""
+    fields = {f.name: f for f in dataclasses.fields(cls)}
+    unknown = sorted(set(values) - set(fields))
     if unknown:
         raise ConfigError(
-            f"unknown config key {unknown[0]!r}; known keys: {', '.join(sorted(names))}"
+            f"unknown config key {unknown[0]!r}; known keys: {', '.join(sorted(fields))}"
         )
     hints = typing.get_type_hints(cls)
-    for key, value in values.items():
-        base = _optional_base(hints[key])
-        if base in (int, float) and (isinstance(value, bool) or not isinstance(value, int | float)):
-            raise ConfigError(f"config key {key!r} must be {base.__name__}, got {value!r}")
-        if base is float:
-            values[key] = float(value)
-    config = cls(**values)
+    checked = {
+        key: check_value(key, value, hints[key], fields[key]) for key, value in values.items()
+    }
+    config = cls(**checked)
     validate = getattr(config, "validate", None)
     if validate is not None:
         validate()
     return config
+
+
+def check_value(key: str, value: Any, kind, f: dataclasses.Field) -> Any:
+    """``value`` as the field's type, or a one-line ConfigError naming the key and the rule."""
+    choices = literal_choices(kind)
+    if typing.get_origin(kind) is list:
+        if not isinstance(value, list | tuple):
+            raise ConfigError(f"config key {key!r} must be a list, got {value!r}")
+        (item,) = typing.get_args(kind)
+        return [check_value(key, v, item, f) for v in value]
+    if choices is not None:
+        if value not in choices:
+            allowed = ", ".join(map(str, choices))
+            raise ConfigError(f"config key {key!r}: {value!r} unknown; choose one of {allowed}")
+        return value
+    base = _optional_base(kind)
+    if base is bool:
+        if not isinstance(value, bool):
+            raise ConfigError(f"config key {key!r} must be true or false, got {value!r}")
+        return value
+    if base in (int, float):
+        if isinstance(value, bool) or not isinstance(value, int | float):
+            raise ConfigError(f"config key {key!r} must be {base.__name__}, got {value!r}")
+        if base is int and not isinstance(value, int):
+            raise ConfigError(f"config key {key!r} must be an integer, got {value!r}")
+        if not math.isfinite(value):
+            raise ConfigError(f"config key {key!r} must be a finite number, got {value!r}")
+        check_range(key, value, f.metadata)
+        return float(value) if base is float else value
+    if base is str and not isinstance(value, str):
+        raise ConfigError(f"config key {key!r} must be a string, got {value!r}")
+    return value
+
+
+def check_range(key: str, value: float, meta) -> None:
+    low, high = meta.get("low"), meta.get("high")
+    too_low = low is not None and (value <= low if meta.get("low_open") else value < low)
+    if too_low or (high is not None and value > high):
+        rule = range_rule(meta)
+        raise ConfigError(f"{key} must be {rule}, got {value!r} (config key {key!r})")
+
+
+def range_rule(meta) -> str:
+    """The declared range in words: '>= 1 and <= 256'."""
+    low, high = meta.get("low"), meta.get("high")
+    parts = []
+    if low is not None:
+        parts.append(f"{'>' if meta.get('low_open') else '>='} {low}")
+    if high is not None:
+        parts.append(f"<= {high}")
+    return " and ".join(parts)

@@ -11,33 +11,18 @@ the posterior is not retrained on the new goal, so its term is off.
 from __future__ import annotations
 
 import dataclasses
-from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 
-from agents.tabular import HierarchyParams, HierarchyRunner, TabularHierarchy, greedy_episodes
+from agents.params import TabularParams
+from agents.tabular import HierarchyRunner, TabularHierarchy, greedy_episodes
 from envs.grid import BatchedGridMaze
 from experiments.config import ConfigError
 from experiments.rundir import prepare_out_dir, write_json
+from experiments.settings import GeneralizeConfig
 from experiments.train_grid import GridTraining
 from uvfa.factorization import fit_uvfa, seeded_q, steps_to_go
-
-METHODS = ("ihrl", "ihrl_uvfa", "mlsh_warmup", "scratch")
-
-
-@dataclass
-class GeneralizeConfig:
-    budget: int = 100  # adaptation episodes per unseen goal
-    adapt_eps: float = 0.05  # worker exploration while adapting, every method alike
-    methods: list[str] = field(default_factory=lambda: list(METHODS))
-
-    def validate(self) -> None:
-        unknown = [m for m in self.methods if m not in METHODS]
-        if unknown:
-            raise ConfigError(f"unknown method {unknown[0]!r}; choose from {', '.join(METHODS)}")
-        if self.budget < 1:
-            raise ConfigError(f"budget must be >= 1, got {self.budget}")
 
 
 def unseen_goal_ids(training: GridTraining) -> np.ndarray:
@@ -105,11 +90,11 @@ def fit_training_uvfa(training: GridTraining, unseen: np.ndarray):
 
 
 # --------------------------------------------------------------------- methods
-def method_agent(method, training, unseen, predicted) -> tuple[TabularHierarchy, HierarchyParams]:
+def method_agent(method, training, unseen, predicted) -> tuple[TabularHierarchy, TabularParams]:
     """The starting point of ``method``: one independent learner copy per unseen goal."""
     n_copies, spec, config = len(unseen), training.spec, training.config
-    params = HierarchyParams(
-        **{f.name: getattr(config, f.name) for f in dataclasses.fields(HierarchyParams)}
+    params = TabularParams(
+        **{f.name: getattr(config, f.name) for f in dataclasses.fields(TabularParams)}
     )
     params.beta = 0.0
     if method == "scratch":

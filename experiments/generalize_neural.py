@@ -8,28 +8,13 @@ code adapts a hierarchy (master, worker and posterior all keep learning) and the
 
 from __future__ import annotations
 
-from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
 from experiments.rundir import prepare_out_dir, write_json
+from experiments.settings import AdaptConfig
 from experiments.train_neural import HierarchyCallback, load_run
-
-
-@dataclass
-class AdaptConfig:
-    adapt_steps: int = 10_000  # env steps of adaptation per held-out goal
-    adapt_eval_every: int = 1000
-    adapt_master_eps: float = 0.3  # the master must try its codes on a goal it never saw
-    # physics transfer: any scale != 1 adapts on the *training* goals with the point mass changed
-    mass_scale: float = 1.0
-    damping_scale: float = 1.0
-    gear_scale: float = 1.0
-
-    @property
-    def physics_changed(self) -> bool:
-        return (self.mass_scale, self.damping_scale, self.gear_scale) != (1.0, 1.0, 1.0)
 
 
 def adapt(training, goals: list, config: AdaptConfig) -> list[tuple[int, float]]:

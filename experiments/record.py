@@ -17,7 +17,6 @@ temporary sibling and renamed at the end: an interrupted or failed recording lea
 
 from __future__ import annotations
 
-import json
 import os
 import shutil
 import subprocess
@@ -32,6 +31,7 @@ import rerun.blueprint as rrb
 from agents.rewards import posterior_reward
 from experiments.config import ConfigError
 from experiments.plots import code_colours
+from experiments.rundir import run_kind
 
 
 @dataclass
@@ -60,25 +60,6 @@ class WorldPicture:
 
 
 # --------------------------------------------------------------------- loading runs
-def run_kind(run_dir: Path) -> str:
-    """``"grid"`` (tabular), ``"neural"``, or a one-line error naming what is missing."""
-    from experiments.rundir import CHECKPOINT
-
-    if not run_dir.is_dir():
-        raise ConfigError(f"{str(run_dir)!r} is not a run directory; pass the --out of a run")
-    if (run_dir / CHECKPOINT).is_file():
-        return "grid"
-    config = run_dir / "config.json"
-    if not config.is_file():
-        raise ConfigError(f"{str(run_dir)!r} is not a run directory (no config.json)")
-    if "world" not in json.loads(config.read_text()):
-        raise ConfigError(f"no {CHECKPOINT} in {str(run_dir)!r}; the run saved no checkpoint yet")
-    from experiments.train_neural import checkpoint_dir
-
-    checkpoint_dir(run_dir)
-    return "neural"
-
-
 def tabular_recorded(training, records: list) -> list[RecordedEpisode]:
     """Tabular greedy episodes (state ids) as recorded episodes in (col, row) coordinates."""
     from agents.metrics import snippets_of
@@ -370,7 +351,7 @@ def write_training_recording(
     for env_steps, episodes in snapshots:
         rec.set_time("train_step", sequence=env_steps)
         for i, ep in enumerate(episodes):
-            log_strips(rec, f"goal{i:02d}", ep, flip)
+            log_strips(rec, f"goal{i:02d}", RecordedEpisode(**ep), flip)
     rec.flush()
     rec.disconnect()
     os.replace(tmp, path)
@@ -381,7 +362,7 @@ def record(run_dir: Path, out: Path | None, episodes: int, spawn: bool, seed: in
     if episodes < 1:
         raise ConfigError(f"--episodes must be >= 1, got {episodes}")
     run_dir = Path(run_dir)
-    kind = run_kind(run_dir)
+    kind = run_kind(run_dir)  # checked before anything is written
     out = Path(out) if out else run_dir / "trajectories.rrd"
     if out.suffix != ".rrd":
         raise ConfigError(f"output {str(out)!r} must end in .rrd")

@@ -36,10 +36,11 @@ def _one_seed(job: tuple[str, int, Path, bool, int]) -> dict:
     from experiments import generalize_grid, train_grid
     from experiments.commands import config_path
     from experiments.config import build_config
+    from experiments.settings import GeneralizeConfig, GridConfig
 
     torch.set_num_threads(1)
     name, seed, out, generalize, budget = job
-    config = build_config(train_grid.GridConfig, config_path(name), None)
+    config = build_config(GridConfig, config_path(name), None)
     config.seed = seed
     run_dir = out / name / f"seed{seed}"
     training = train_grid.start(config, run_dir)
@@ -49,7 +50,7 @@ def _one_seed(job: tuple[str, int, Path, bool, int]) -> dict:
     )
     row = {"config": name, "seed": seed, "train": summary}
     if generalize:
-        gen = generalize_grid.GeneralizeConfig(budget=budget)
+        gen = GeneralizeConfig(budget=budget)
         result = generalize_grid.run_protocol(training, gen, run_dir / "generalize")
         row["generalize"] = result["methods"]
         row["uvfa"] = result["uvfa"]

@@ -5,14 +5,23 @@ from __future__ import annotations
 import dataclasses
 import json
 import os
-import pickle
 import tempfile
 from pathlib import Path
 from typing import Any
 
 from experiments.config import ConfigError
 
-CHECKPOINT = "checkpoint.pkl"
+MANIFEST = "manifest.json"
+KINDS = ("grid", "neural")
+
+
+def package_version() -> str:
+    from importlib.metadata import PackageNotFoundError, version
+
+    try:
+        return version("ihrl")
+    except PackageNotFoundError:
+        return "unknown"
 
 
 def atomic_write_bytes(path: Path, data: bytes) -> None:
@@ -35,7 +44,7 @@ def write_json(path: Path, data: Any) -> None:
 def read_json(path: Path) -> Any:
     try:
         return json.loads(Path(path).read_text())
-    except (OSError, json.JSONDecodeError) as exc:
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
         raise ConfigError(f"cannot read {str(path)!r}: {exc}") from None
 
 
@@ -50,25 +59,48 @@ def _jsonable(value: Any) -> Any:
     raise TypeError(f"not JSON serialisable: {type(value).__name__}")
 
 
-def save_checkpoint(run_dir: Path, state: Any) -> None:
-    atomic_write_bytes(run_dir / CHECKPOINT, pickle.dumps(state, protocol=pickle.HIGHEST_PROTOCOL))
+def begin_run(out: Path, config, kind: str) -> None:
+    """A fresh run directory holding the manifest and the resolved config (called after
+    validation)."""
+    from experiments.checkpoint import FORMAT_VERSION
 
-
-def load_checkpoint(run_dir: Path) -> Any:
-    path = Path(run_dir) / CHECKPOINT
-    if not Path(run_dir).is_dir():
-        raise ConfigError(f"{str(run_dir)!r} is not a run directory; pass the --out of a run")
-    if not path.is_file():
-        raise ConfigError(f"no {CHECKPOINT} in {str(run_dir)!r}; the run saved no checkpoint yet")
-    with path.open("rb") as f:
-        return pickle.load(f)
-
-
-def begin_run(out: Path, config) -> None:
-    """A fresh run directory holding the resolved config (called after validation)."""
     prepare_out_dir(out)
     (out / "metrics.jsonl").unlink(missing_ok=True)
+    manifest = {"kind": kind, "format_version": FORMAT_VERSION, "ihrl": package_version()}
+    write_json(out / MANIFEST, manifest)
     write_json(out / "config.json", dataclasses.asdict(config))
+
+
+def run_kind(run_dir: Path) -> str:
+    """``"grid"`` or ``"neural"``, from the run's manifest; anything else is a one-line error."""
+    from experiments.checkpoint import FORMAT_VERSION
+
+    run_dir = Path(run_dir)
+    if not run_dir.is_dir():
+        raise ConfigError(f"{str(run_dir)!r} is not a run directory; pass the --out of a run")
+    path = run_dir / MANIFEST
+    if not path.is_file():
+        raise ConfigError(f"{str(run_dir)!r} is not an ihrl run directory (no {MANIFEST})")
+    manifest = read_json(path)
+    kind = manifest.get("kind") if isinstance(manifest, dict) else None
+    if kind not in KINDS or manifest.get("format_version") != FORMAT_VERSION:
+        raise ConfigError(
+            f"{str(path)!r} describes a run this ihrl cannot read (kind {kind!r}, format "
+            f"{manifest.get('format_version') if kind else None!r}; expected format "
+            f"{FORMAT_VERSION})"
+        )
+    return kind
+
+
+def read_config(run_dir: Path, kind: str) -> dict:
+    """The run's resolved config, after checking that the run is of ``kind``."""
+    found = run_kind(run_dir)
+    if found != kind:
+        raise ConfigError(f"{str(run_dir)!r} is a {found} run, not a {kind} run")
+    config = read_json(Path(run_dir) / "config.json")
+    if not isinstance(config, dict):
+        raise ConfigError(f"{str(Path(run_dir) / 'config.json')!r} is not a config object")
+    return config
 
 
 def finish_run(training, run_dir: Path, draw_figures) -> dict:

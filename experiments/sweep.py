@@ -28,16 +28,17 @@ def _one_job(job: tuple[str, str, int, Path, int]) -> dict:
     from experiments import generalize_neural, train_neural
     from experiments.commands import config_path
     from experiments.config import build_config
+    from experiments.settings import AdaptConfig, NeuralConfig
 
     name, method, seed, out, adapt_steps = job
-    config = build_config(train_neural.NeuralConfig, config_path(name), None)
+    config = build_config(NeuralConfig, config_path(name), None)
     config.method, config.seed = method, seed
     run_dir = out / method / f"seed{seed}"
     summary = train_neural.run(train_neural.start(config, run_dir), run_dir, progress=False)
     mi = summary["mutual_information_nats"]
     summary["mi_over_log_k"] = None if mi is None else mi / summary["mutual_information_max_nats"]
     if adapt_steps > 0:
-        adapt = generalize_neural.AdaptConfig(adapt_steps=adapt_steps)
+        adapt = AdaptConfig(adapt_steps=adapt_steps)
         result = generalize_neural.run(run_dir, adapt)
         summary["heldout_zero_shot"] = result["zero_shot_success"]
         summary["heldout_after_adapt"] = result["final_success"]

@@ -7,7 +7,6 @@ The loop is CleanRL-plain: step the batched envs, learn online, evaluate greedil
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
@@ -16,72 +15,18 @@ from tqdm import tqdm
 
 from agents.metrics import contingency, interpretability, performance
 from agents.posterior import PosteriorTrainer, SnippetPosterior
-from agents.tabular import HierarchyParams, HierarchyRunner, TabularHierarchy, greedy_episodes
-from envs.grid import BatchedGridMaze, default_time_limit
-from envs.maze import DEFAULT_MAZE, MazeSpec, load_maze
-from experiments import rundir
-from experiments.config import ConfigError
-from experiments.rundir import (
-    append_jsonl,
-    begin_run,
-    load_checkpoint,
-    rewrite_metrics,
-    save_checkpoint,
-)
+from agents.tabular import HierarchyRunner, TabularHierarchy, greedy_episodes
+from envs.grid import BatchedGridMaze
+from experiments import checkpoint, rundir
+from experiments.config import ConfigError, from_dict
+from experiments.rundir import append_jsonl, begin_run, read_config, rewrite_metrics
+from experiments.settings import GridConfig
 
-CODE_MODES = ("fixed", "reselect")
-
-
-@dataclass
-class GridConfig(HierarchyParams):
-    """Everything one grid run depends on (the agent's parameters are inherited)."""
-
-    maze: str = DEFAULT_MAZE
-    train_goals: list[list[int]] = field(default_factory=list)  # empty: the maze's G cells
-    seed: int = 0
-    n_envs: int = 32
-    steps: int = 3000  # vector steps: env steps = steps * n_envs
-    max_episode_steps: int = 0  # 0: four times the longest shortest path
-    eps_start: float = 1.0
-    eps_end: float = 0.02
-    eps_decay_fraction: float = 0.6
-    master_eps: float = 0.0  # the optimistic master does the code exploration; random codes
-    # sent to the wrong goal pollute that code's worker (measured: win rate 0.5 at 0.05)
-    posterior_lr: float = 3e-3
-    posterior_hidden: int = 64
-    posterior_batch: int = 256
-    posterior_capacity: int = 4096  # recent rollouts only: early random-code data misleads
-    posterior_every: int = 2
-    eval_every: int = 250
-    record_training: bool = False  # training.rrd: each evaluation's greedy paths over env steps
-
-    def validate(self) -> None:
-        if self.codes < 1:
-            raise ConfigError(f"codes must be >= 1, got {self.codes}")
-        if self.window < 1:
-            raise ConfigError(f"window must be >= 1, got {self.window}")
-        if self.code_mode not in CODE_MODES:
-            raise ConfigError(
-                f"code_mode {self.code_mode!r} unknown; choose one of {', '.join(CODE_MODES)}"
-            )
-        for name in ("n_envs", "steps", "eval_every", "reselect_every", "master_update_every"):
-            if getattr(self, name) < 1:
-                raise ConfigError(f"{name} must be >= 1, got {getattr(self, name)}")
-
-    def resolve_maze(self) -> MazeSpec:
-        spec = load_maze(self.maze)
-        if self.train_goals:
-            spec = spec.with_goals([tuple(g) for g in self.train_goals])
-        if not spec.goals:
-            raise ConfigError(f"maze {spec.name!r} has no G cell; give --train-goals R,C ...")
-        return spec
-
-    def time_limit(self, spec: MazeSpec) -> int:
-        return self.max_episode_steps or default_time_limit(spec)
+KIND = "grid"
 
 
 class GridTraining:
-    """The whole state of one run, pickled as the checkpoint (so resume is exact)."""
+    """The whole state of one run; :meth:`state` is the checkpoint (so resume is exact)."""
 
     def __init__(self, config: GridConfig) -> None:
         self.config = config
@@ -126,6 +71,38 @@ class GridTraining:
         self.snapshots: list = []  # (env steps, recorded greedy episodes) when recording
         self._window_returns: list[dict] = []
 
+    # ----------------------------------------------------------------- checkpoint
+    def state(self) -> dict:
+        """Everything that changes while training, as data (arrays, numbers, strings)."""
+        return {
+            "maze": self.spec.to_text(),
+            "iteration": self.iteration,
+            "wall_clock_s": self.wall_clock_s,
+            "history": self.history,
+            "snapshots": self.snapshots,
+            "window_returns": self._window_returns,
+            "rng": self.rng.bit_generator.state,
+            "torch_rng": torch.get_rng_state(),
+            "agent": self.agent.state(),
+            "posterior": self.trainer.state(),
+            "runner": self.runner.state(),
+        }
+
+    def load_state(self, state: dict) -> None:
+        if state["maze"] != self.spec.to_text():
+            raise ConfigError(
+                f"maze {self.config.maze!r} changed since the run was checkpointed; "
+                "restore the maze file the run was trained on"
+            )
+        self.iteration, self.wall_clock_s = state["iteration"], state["wall_clock_s"]
+        self.history, self.snapshots = state["history"], state["snapshots"]
+        self._window_returns = state["window_returns"]
+        self.rng.bit_generator.state = state["rng"]
+        torch.set_rng_state(state["torch_rng"])
+        self.agent.load_state(state["agent"])
+        self.trainer.load_state(state["posterior"])
+        self.runner.load_state(state["runner"])
+
     # ----------------------------------------------------------------- schedule
     def epsilon(self) -> float:
         c = self.config
@@ -168,7 +145,7 @@ class GridTraining:
         if self.config.record_training:
             from experiments.record import tabular_recorded
 
-            self.snapshots.append((env_steps, tabular_recorded(self, episodes)))
+            self.snapshots.append((env_steps, [vars(e) for e in tabular_recorded(self, episodes)]))
         for term in ("env", "posterior", "planner"):
             values = [r[term] for r in self._window_returns]
             row[f"train_return_{term}"] = float(np.mean(values)) if values else 0.0
@@ -234,7 +211,7 @@ def run(
         row = training.evaluate()
         training.history.append(row)
         append_jsonl(run_dir / "metrics.jsonl", row)
-        save_checkpoint(run_dir, training)
+        checkpoint.save(run_dir, KIND, training.state())
         bar.update(row["iteration"] - bar.n)
         bar.set_postfix(win=f"{row['win_rate']:.2f}", mi=f"{row['mutual_information_nats']:.2f}")
         if stop_at is not None and training.iteration >= stop_at < config.steps:
@@ -264,14 +241,16 @@ def format_summary(summary: dict, run_dir: Path) -> str:
 def start(config: GridConfig, out: Path) -> GridTraining:
     """Validate everything first, then create the run directory (nothing half-written)."""
     training = GridTraining(config)
-    begin_run(out, config)
+    begin_run(out, config, KIND)
     return training
 
 
 def load_grid_run(run_dir: Path) -> GridTraining:
-    training = load_checkpoint(run_dir)
-    if not isinstance(training, GridTraining):
-        raise ConfigError(f"{str(run_dir)!r} holds no grid run checkpoint")
+    """Rebuild the run from its ``config.json``, then load its newest checkpoint (data only)."""
+    config = from_dict(GridConfig, read_config(run_dir, KIND))
+    state, _ = checkpoint.load(run_dir, KIND)
+    training = GridTraining(config)
+    training.load_state(state)
     return training
 
 

@@ -10,11 +10,9 @@ budget and seed instead.
 
 from __future__ import annotations
 
-import os
-import shutil
 import time
+import zipfile
 from collections.abc import Callable
-from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
@@ -24,90 +22,21 @@ from stable_baselines3 import DDPG, DQN, SAC, HerReplayBuffer
 from stable_baselines3.common.base_class import BaseAlgorithm
 from stable_baselines3.common.callbacks import BaseCallback
 from stable_baselines3.common.monitor import Monitor
+from stable_baselines3.common.save_util import load_from_zip_file, recursive_setattr
 from stable_baselines3.common.vec_env import DummyVecEnv
 from tqdm import tqdm
 
 from agents.metrics import information
-from agents.neural import (
-    CODE_MODES,
-    POSTERIOR_ARCHS,
-    CodeConditionedEnv,
-    Hierarchy,
-    IntrinsicReplayBuffer,
-    NeuralParams,
-)
+from agents.neural import CodeConditionedEnv, Hierarchy, IntrinsicReplayBuffer
 from envs.goal_env import MultiGoalEnv, StepCost
-from experiments import rundir
+from experiments import checkpoint, rundir
 from experiments.config import ConfigError, from_dict
-from experiments.rundir import append_jsonl, begin_run, read_json, rewrite_metrics
-from experiments.worlds import (
-    WORLDS,
-    WorldSettings,
-    make_world,
-    optimal_length,
-    reset_options,
-)
+from experiments.rundir import append_jsonl, begin_run, read_config, rewrite_metrics
+from experiments.settings import NeuralConfig
+from experiments.worlds import make_world, optimal_length, reset_options
 
 ALGOS: dict[str, type[BaseAlgorithm]] = {"dqn": DQN, "sac": SAC, "ddpg": DDPG}
-METHODS = ("ihrl", "flat_her")
-CHECKPOINT_DIR = "checkpoint"
-
-
-@dataclass
-class NeuralConfig(NeuralParams):
-    """Everything one neural run depends on (the hierarchy's parameters are inherited)."""
-
-    world: str = "point-maze"
-    maze: str = ""  # grid / point-maze: built-in name or file ("" = the world's default)
-    train_goals: list[list[float]] = field(default_factory=list)  # cells, or arena (x, y)
-    method: str = "ihrl"  # ihrl | flat_her (goal-conditioned SB3 + HER, no hierarchy)
-    algo: str = "auto"  # auto (dqn for discrete actions, sac otherwise) | dqn | sac | ddpg
-    seed: int = 0
-    steps: int = 100_000  # env steps
-    eval_every: int = 5000
-    max_episode_steps: int = 0  # 0: the world's default
-    learning_rate: float = 3e-4
-    buffer_size: int = 200_000
-    learning_starts: int = 1000
-    batch_size: int = 256
-    gamma: float = 0.99
-    train_freq: int = 1
-    gradient_steps: int = 1
-    net_arch: list[int] = field(default_factory=lambda: [256, 256])
-    exploration_fraction: float = 0.3  # dqn only
-    target_update_interval: int = 500  # dqn only
-    her_goals: int = 4  # flat_her: relabelled goals per transition
-    step_cost: float = 0.0  # subtracted from every env reward, both methods (see StepCost)
-    record_training: bool = False  # training.rrd: each evaluation's greedy paths over env steps
-    mass_scale: float = 1.0  # physics transfer: the point mass's mass, damping, actuator gear
-    damping_scale: float = 1.0
-    gear_scale: float = 1.0
-    torch_threads: int = 1  # small networks: one thread is fastest, and two runs share 2 cores
-
-    def validate(self) -> None:
-        checks = {
-            "world": (self.world, WORLDS),
-            "method": (self.method, METHODS),
-            "algo": (self.algo, ("auto", *ALGOS)),
-            "code_mode": (self.code_mode, CODE_MODES),
-            "posterior_arch": (self.posterior_arch, POSTERIOR_ARCHS),
-        }
-        for key, (value, allowed) in checks.items():
-            if value not in allowed:
-                raise ConfigError(f"{key} {value!r} unknown; choose one of {', '.join(allowed)}")
-        for key in ("codes", "window", "steps", "eval_every", "reselect_every", "batch_size"):
-            if getattr(self, key) < 1:
-                raise ConfigError(f"{key} must be >= 1, got {getattr(self, key)}")
-        if self.steps % self.eval_every:
-            raise ConfigError(
-                f"steps ({self.steps}) must be a multiple of eval_every ({self.eval_every})"
-            )
-
-    def world_settings(self) -> WorldSettings:
-        physics = {"mass": self.mass_scale, "damping": self.damping_scale, "gear": self.gear_scale}
-        return WorldSettings(
-            self.world, self.maze, self.train_goals, self.max_episode_steps, physics
-        )
+KIND = "neural"
 
 
 def algo_name(config: NeuralConfig, env: MultiGoalEnv) -> str:
@@ -180,7 +109,8 @@ class NeuralTraining:
         else:
             kwargs.update(
                 replay_buffer_class=HerReplayBuffer,
-                replay_buffer_kwargs={"n_sampled_goal": c.her_goals, "copy_info_dict": True},
+                # every world's compute_reward ignores info: no per-transition info copies
+                replay_buffer_kwargs={"n_sampled_goal": c.her_goals, "copy_info_dict": False},
             )
         return kwargs
 
@@ -256,7 +186,8 @@ class NeuralTraining:
         if self.config.record_training:
             from experiments.record import neural_recorded
 
-            self.snapshots.append((self.env_steps, neural_recorded(self, episodes)))
+            recorded = [vars(e) for e in neural_recorded(self, episodes)]
+            self.snapshots.append((self.env_steps, recorded))
         eps = self._episodes
         for term in ("env", "posterior", "planner"):
             values = [ep.get(term, 0.0) for ep in eps]
@@ -334,37 +265,41 @@ class NeuralTraining:
         return {"fingertips": list(FINGERS), "fingertip_motion_m_per_code": motion.tolist()}
 
     # ----------------------------------------------------------------- checkpoints
-    def save(self, run_dir: Path) -> None:
-        """Write the checkpoint into a fresh directory, then swap it in (never half-written)."""
-        tmp, final, old = (run_dir / f"{CHECKPOINT_DIR}{s}" for s in (".tmp", "", ".old"))
-        shutil.rmtree(tmp, ignore_errors=True)
-        tmp.mkdir(parents=True)
-        self.model.save(tmp / "worker.zip")
-        self.model.save_replay_buffer(tmp / "replay.pkl")
-        state = {
+    def state(self) -> dict:
+        return {
             "hierarchy": self.hierarchy.state(),
             "history": self.history,
             "wall_clock_s": self.wall_clock_s,
             "episodes": self._episodes,
             "snapshots": self.snapshots,
+            "model": {k: v for k, v in vars(self.model).items() if type(v) in (int, float, bool)},
+            "replay": buffer_state(self.model.replay_buffer),
         }
-        torch.save(state, tmp / "state.pt")
-        if final.exists():
-            shutil.rmtree(old, ignore_errors=True)
-            os.replace(final, old)
-        os.replace(tmp, final)
-        shutil.rmtree(old, ignore_errors=True)
+
+    def save(self, run_dir: Path) -> None:
+        """The checkpoint as data; the worker's weights in SB3's own zip (``model.save``)."""
+        checkpoint.save(
+            run_dir, KIND, self.state(), extra_files=lambda d: self.model.save(d / "worker.zip")
+        )
 
     def load(self, run_dir: Path) -> None:
-        ckpt = checkpoint_dir(run_dir)
-        state = torch.load(ckpt / "state.pt", weights_only=False)
+        """Load the newest checkpoint without running code from it: the model is built from
+        the config and gets the zip's tensors only (``load_data=False``, ``weights_only``)."""
+        state, ckpt = checkpoint.load(run_dir, KIND)
         self.hierarchy.load_state(state["hierarchy"])
         self.history, self.wall_clock_s = state["history"], state["wall_clock_s"]
-        self._episodes = state["episodes"]
-        self.snapshots = state.get("snapshots", [])  # absent in checkpoints older than it
-        self.model = ALGOS[self.algo].load(ckpt / "worker.zip", env=self.vec_env, device="cpu")
-        self.model.load_replay_buffer(ckpt / "replay.pkl")
-        self._attach(self.model)
+        self._episodes, self.snapshots = state["episodes"], state["snapshots"]
+        try:
+            _, params, variables = load_from_zip_file(
+                ckpt / "worker.zip", device="cpu", load_data=False
+            )
+            self.model.set_parameters(params, exact_match=True, device="cpu")
+        except (OSError, ValueError, RuntimeError, KeyError, zipfile.BadZipFile) as exc:
+            raise ConfigError(f"worker {str(ckpt / 'worker.zip')!r} is damaged: {exc}") from None
+        for name, value in (variables or {}).items():
+            recursive_setattr(self.model, f"{name}.data", value.data)
+        vars(self.model).update(state["model"])
+        load_buffer_state(self.model.replay_buffer, state["replay"])
 
 
 def _wrapper(env) -> CodeConditionedEnv:
@@ -373,12 +308,36 @@ def _wrapper(env) -> CodeConditionedEnv:
     return env
 
 
-def checkpoint_dir(run_dir: Path) -> Path:
-    """The newest complete checkpoint (an interrupted swap leaves ``checkpoint.old``)."""
-    for name in (CHECKPOINT_DIR, f"{CHECKPOINT_DIR}.old"):
-        if (run_dir / name / "state.pt").is_file():
-            return run_dir / name
-    raise ConfigError(f"no checkpoint in {str(run_dir)!r}; the run saved none yet")
+def buffer_state(buffer) -> dict:
+    """A replay buffer's arrays (only the filled rows) and counters, as data."""
+    filled = buffer.buffer_size if buffer.full else buffer.pos
+
+    def rows(value):
+        if isinstance(value, dict):
+            return {k: rows(v) for k, v in value.items()}
+        return value[:filled] if value.shape[:1] == (buffer.buffer_size,) else value
+
+    arrays = {
+        k: rows(v)
+        for k, v in vars(buffer).items()
+        if (isinstance(v, np.ndarray) and v.dtype != object)
+        or (isinstance(v, dict) and all(isinstance(x, np.ndarray) for x in v.values()))
+    }
+    counters = {k: v for k, v in vars(buffer).items() if type(v) in (int, bool)}
+    return {"arrays": arrays, "counters": counters}
+
+
+def load_buffer_state(buffer, state: dict) -> None:
+    def fill(target, value):
+        if isinstance(target, dict):
+            for k in target:
+                fill(target[k], value[k])
+        else:
+            target[: len(value)] = value
+
+    for k, value in state["arrays"].items():
+        fill(getattr(buffer, k), value)
+    vars(buffer).update(state["counters"])
 
 
 class HierarchyCallback(BaseCallback):
@@ -463,17 +422,15 @@ def run(
 def start(config: NeuralConfig, out: Path) -> NeuralTraining:
     """Validate everything first, then create the run directory (nothing half-written)."""
     training = NeuralTraining(config)
-    begin_run(out, config)
+    begin_run(out, config, KIND)
     return training
 
 
 def load_run(run_dir: Path, overrides: dict | None = None) -> NeuralTraining:
     """Rebuild a run from its ``config.json`` (with ``overrides``), load its newest checkpoint."""
     run_dir = Path(run_dir)
-    if not (run_dir / "config.json").is_file():
-        raise ConfigError(f"{str(run_dir)!r} is not a run directory (no config.json)")
-    config = from_dict(NeuralConfig, {**read_json(run_dir / "config.json"), **(overrides or {})})
-    checkpoint_dir(run_dir)
+    config = from_dict(NeuralConfig, {**read_config(run_dir, KIND), **(overrides or {})})
+    checkpoint.latest(run_dir)
     training = NeuralTraining(config)
     training.load(run_dir)
     return training

@@ -38,6 +38,18 @@ def goal_cells(goals: list) -> list[tuple[int, int]]:
     return cells
 
 
+def check_maze_goals(s: WorldSettings) -> None:
+    """The maze and goal checks that need no physics (a goal in a wall, a malformed maze
+    file), so they answer before the world's heavy imports; the world repeats them."""
+    if s.world not in DEFAULT_MAZES:
+        return
+    from envs.maze import load_maze
+
+    spec = load_maze(s.maze or DEFAULT_MAZES[s.world])
+    if s.train_goals:
+        spec.with_goals(goal_cells(s.train_goals))
+
+
 def make_world(s: WorldSettings) -> MultiGoalEnv:
     """The world named ``s.world``; a bad name, maze or goal raises a one-line error."""
     steps = s.max_episode_steps or None

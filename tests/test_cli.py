@@ -7,9 +7,7 @@ from experiments.cli import main
 
 
 def test_help_lists_subcommands(capsys):
-    with pytest.raises(SystemExit) as info:
-        main(["--help"])
-    assert info.value.code == 0
+    assert main(["--help"]) == 0
     out = capsys.readouterr().out
     for command in ("mazes", "bench"):
         assert command in out

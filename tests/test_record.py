@@ -91,7 +91,7 @@ def test_bad_record_input_is_exit_2_with_nothing_written(grid_run, tmp_path, cap
     half.mkdir()
     (half / "config.json").write_text(json.dumps({"world": "point-maze"}))
     assert main(["record", str(half)]) == 2
-    assert "no checkpoint" in capsys.readouterr().err
+    assert "no manifest.json" in capsys.readouterr().err
     blocker = tmp_path / "file"
     blocker.write_text("")
     assert main(["record", str(grid_run), "--out", str(blocker / "x.rrd")]) == 2

@@ -41,7 +41,7 @@ def test_smoke_run_writes_a_complete_run_directory(tmp_path, world):
     assert main(["train", world, *TINY, *WORLD_ARGS[world], "--out", str(out)]) == 0
     for name in ("config.json", "metrics.jsonl", "metrics.json"):
         assert (out / name).is_file(), name
-    for name in ("worker.zip", "replay.pkl", "state.pt"):
+    for name in ("worker.zip", "arrays.npz", "state.json"):
         assert (out / "checkpoint" / name).is_file(), name
     for name in ("learning_curves.png", "code_usage.png", "trajectories.png"):
         assert (out / "figures" / name).stat().st_size > 0, name
@@ -108,10 +108,10 @@ def test_save_then_load_gives_identical_actions_and_codes(tmp_path):
     [
         (["point-arena", "--train-goals", "0.5,0"], "outside the arena"),
         (["point-maze", "--train-goals", "2,1"], "wall"),
-        (["point-maze", "--algo", "ppo"], "algo 'ppo' unknown"),
+        (["point-maze", "--algo", "ppo"], "invalid choice: 'ppo'"),
         (["point-maze", "--algo", "dqn"], "does not fit"),
         (["point-arena", "--codes", "0"], "codes must be >= 1"),
-        (["point-arena", "--posterior-arch", "lstm"], "posterior_arch"),
+        (["point-arena", "--posterior-arch", "lstm"], "--posterior-arch"),
         (["point-arena", "--steps", "1500"], "multiple of eval_every"),
     ],
 )
@@ -125,7 +125,7 @@ def test_bad_input_is_one_line_exit_2_and_writes_nothing(tmp_path, capsys, argv,
 
 def test_resume_of_a_directory_that_is_not_a_run_fails_cleanly(tmp_path, capsys):
     assert main(["train", "point-maze", "--resume", str(tmp_path)]) == 2
-    assert "not a run directory" in capsys.readouterr().err
+    assert "not an ihrl run directory" in capsys.readouterr().err
 
 
 def test_heldout_adaptation_writes_a_curve_per_heldout_goal(arena_run, tmp_path):

@@ -1,0 +1,110 @@
+"""The hierarchy's hyper-parameters: one typed dataclass per learner, every field documented.
+
+Each field is declared with :func:`param`: its default, a one-line description (shown by
+``--help``) and its valid range, in one place. ``experiments.config`` checks every value
+against that declaration before anything is built or written. This module imports nothing
+heavy, so the command line can parse and validate without torch.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass
+from typing import Any, Literal
+
+CodeMode = Literal["fixed", "reselect"]
+PosteriorArch = Literal["mlp", "conv", "gru"]
+
+
+def param(
+    default: Any,
+    help: str,
+    *,
+    low: float | None = None,
+    high: float | None = None,
+    low_open: bool = False,
+) -> Any:
+    """A dataclass field with its description and range: ``low <= value <= high``
+    (``low < value`` with ``low_open``); lists get a copy of ``default`` per instance and the
+    range applies to each item."""
+    meta = {"help": help, "low": low, "high": high, "low_open": low_open}
+    if isinstance(default, list):
+        return dataclasses.field(default_factory=lambda: list(default), metadata=meta)
+    return dataclasses.field(default=default, metadata=meta)
+
+
+@dataclass
+class CoreParams:
+    """What every hierarchy shares: codes, snippet window, when codes change, reward weights."""
+
+    codes: int = param(4, "latent codes K the master chooses from", low=1, high=256)
+    window: int = param(1, "snippet length L the posterior reads", low=1, high=64)
+    code_mode: CodeMode = param(
+        "fixed", "fixed: one code per episode; reselect: the master re-chooses every m steps"
+    )
+    reselect_every: int = param(4, "m, steps between re-selections (reselect mode)", low=1)
+    beta: float = param(0.01, "weight of the posterior (MI) reward", low=0.0, high=100.0)
+    lam: float = param(0.05, "weight of the planner's switch penalty", low=0.0, high=100.0)
+
+
+@dataclass
+class TabularParams(CoreParams):
+    """The tabular hierarchy (the grid): Q tables for master and worker."""
+
+    gamma: float = param(0.95, "discount of worker and master", low=0.0, high=1.0, low_open=True)
+    worker_lr: float = param(0.5, "worker Q-learning step size", low=0.0, high=1.0, low_open=True)
+    master_lr: float = param(0.3, "master SMDP step size", low=0.0, high=1.0, low_open=True)
+    master_update_every: int = param(
+        4, "vector steps between master updates (the slower timescale)", low=1
+    )
+    master_init: float = param(
+        1.0, "initial master values; optimistic (the best env return) so every code is tried"
+    )
+    worker_init: float = param(
+        1.0, "initial worker values; optimistic so a fresh code explores systematically"
+    )
+
+
+@dataclass
+class NeuralParams(CoreParams):
+    """The neural hierarchy (every world): Q-network master, network posterior, SB3 worker.
+
+    ``reselect_every`` and ``lam`` default higher than on the grid: continuous episodes are
+    longer and SAC's rewards are on another scale."""
+
+    reselect_every: int = param(10, "m, steps between re-selections (reselect mode)", low=1)
+    beta: float = param(0.05, "weight of the posterior (MI) reward", low=0.0, high=100.0)
+    lam: float = param(0.1, "weight of the planner's switch penalty", low=0.0, high=100.0)
+    posterior_arch: PosteriorArch = param(
+        "mlp", "posterior network: mlp, conv (1-D convolution over the window) or gru"
+    )
+    posterior_hidden: int = param(64, "posterior hidden width", low=1, high=4096)
+    posterior_lr: float = param(1e-3, "posterior Adam step size", low=0.0, high=1.0, low_open=True)
+    posterior_batch: int = param(256, "posterior minibatch", low=1, high=65536)
+    posterior_recent: int = param(
+        20_000,
+        "posterior trains on the newest transitions only (old codes meant other things)",
+        low=1,
+    )
+    posterior_every: int = param(4, "env steps between posterior updates", low=1)
+    master_hidden: int = param(64, "master hidden width", low=1, high=4096)
+    master_lr: float = param(1e-3, "master Adam step size", low=0.0, high=1.0, low_open=True)
+    master_gamma: float = param(
+        0.99, "master discount per env step", low=0.0, high=1.0, low_open=True
+    )
+    master_update_every: int = param(
+        1000, "env steps between master updates (the slower timescale)", low=1
+    )
+    master_grad_steps: int = param(50, "gradient steps per master update", low=1)
+    master_batch: int = param(128, "master minibatch", low=1, high=65536)
+    master_capacity: int = param(2000, "segments kept for the master's regression", low=1)
+    master_eps_start: float = param(1.0, "master exploration at the start", low=0.0, high=1.0)
+    master_eps_end: float = param(0.05, "master exploration after the decay", low=0.0, high=1.0)
+    master_eps_fraction: float = param(
+        0.5,
+        "share of training over which master exploration decays",
+        low=0.0,
+        high=1.0,
+        low_open=True,
+    )
+    worker_goal: bool = param(False, "also show the goal to the worker (off, as in the paper)")

@@ -1,0 +1,179 @@
+"""Every experiment's configuration: one typed dataclass per command, read from TOML, overridden
+by flags, described and range-checked field by field (see :func:`agents.params.param`).
+
+Only light imports here (the maze parser, numpy): the command line builds ``--help`` and
+validates every value from these classes before torch, SB3, MuJoCo or rerun are imported.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Literal
+
+from agents.params import NeuralParams, TabularParams, param
+from envs.maze import DEFAULT_MAZE, MazeSpec, load_maze
+from experiments.config import ConfigError
+from experiments.worlds import WorldSettings
+
+World = Literal["grid", "point-maze", "point-arena", "hand"]
+Method = Literal["ihrl", "flat_her"]
+Algo = Literal["auto", "dqn", "sac", "ddpg"]
+GridMethod = Literal["ihrl", "ihrl_uvfa", "mlsh_warmup", "scratch"]
+GRID_METHODS: tuple[str, ...] = GridMethod.__args__
+
+
+@dataclass
+class GridConfig(TabularParams):
+    """Everything one grid run depends on (the agent's parameters are inherited)."""
+
+    maze: str = param(DEFAULT_MAZE, "built-in maze name (see `ihrl mazes`) or a maze text file")
+    train_goals: list[list[int]] = param([], "training goal cells R,C (empty: the maze's G cells)")
+    seed: int = param(0, "seed of every random choice of the run", low=0, high=2**31 - 1)
+    n_envs: int = param(32, "grid envs stepped together", low=1, high=65536)
+    steps: int = param(3000, "vector steps (env steps = steps x n_envs)", low=1)
+    max_episode_steps: int = param(
+        0, "episode time limit (0: four times the longest shortest path)", low=0
+    )
+    eps_start: float = param(1.0, "worker exploration at the start", low=0.0, high=1.0)
+    eps_end: float = param(0.02, "worker exploration after the decay", low=0.0, high=1.0)
+    eps_decay_fraction: float = param(
+        0.6,
+        "share of training over which worker exploration decays",
+        low=0.0,
+        high=1.0,
+        low_open=True,
+    )
+    master_eps: float = param(
+        0.0,
+        "master exploration; 0: the optimistic master explores codes (random codes sent to the "
+        "wrong goal pollute that code's worker: win rate 0.5 at 0.05)",
+        low=0.0,
+        high=1.0,
+    )
+    posterior_lr: float = param(3e-3, "posterior Adam step size", low=0.0, high=1.0, low_open=True)
+    posterior_hidden: int = param(64, "posterior hidden width", low=1, high=4096)
+    posterior_batch: int = param(256, "posterior minibatch", low=1, high=65536)
+    posterior_capacity: int = param(
+        4096, "posterior trains on recent rollouts only (early random-code data misleads)", low=1
+    )
+    posterior_every: int = param(2, "vector steps between posterior updates", low=1)
+    eval_every: int = param(250, "vector steps between greedy evaluations and checkpoints", low=1)
+    record_training: bool = param(
+        False, "write training.rrd: each evaluation's greedy paths over env steps"
+    )
+
+    def resolve_maze(self) -> MazeSpec:
+        spec = load_maze(self.maze)
+        if self.train_goals:
+            spec = spec.with_goals([tuple(g) for g in self.train_goals])
+        if not spec.goals:
+            raise ConfigError(f"maze {spec.name!r} has no G cell; give --train-goals R,C ...")
+        return spec
+
+    def time_limit(self, spec: MazeSpec) -> int:
+        return self.max_episode_steps or spec.default_time_limit()
+
+
+@dataclass
+class NeuralConfig(NeuralParams):
+    """Everything one neural run depends on (the hierarchy's parameters are inherited)."""
+
+    world: World = param("point-maze", "the world to train on")
+    maze: str = param("", "grid / point-maze: built-in name or maze file ('': the world's default)")
+    train_goals: list[list[float]] = param([], "training goals: cells R,C, or arena points X,Y")
+    method: Method = param(
+        "ihrl", "ihrl: the hierarchy; flat_her: goal-conditioned SB3 + HER, no hierarchy"
+    )
+    algo: Algo = param("auto", "SB3 worker; auto: dqn for discrete actions, sac otherwise")
+    seed: int = param(0, "seed of every random choice of the run", low=0, high=2**31 - 1)
+    steps: int = param(100_000, "env steps of training", low=1)
+    eval_every: int = param(5000, "env steps between greedy evaluations and checkpoints", low=1)
+    max_episode_steps: int = param(0, "episode time limit (0: the world's default)", low=0)
+    learning_rate: float = param(3e-4, "SB3 step size", low=0.0, high=1.0, low_open=True)
+    buffer_size: int = param(200_000, "replay buffer capacity (transitions)", low=1, high=2**24 - 1)
+    learning_starts: int = param(1000, "env steps of random actions before learning", low=0)
+    batch_size: int = param(256, "SB3 minibatch", low=1, high=65536)
+    gamma: float = param(0.99, "worker discount", low=0.0, high=1.0, low_open=True)
+    train_freq: int = param(1, "env steps between SB3 updates", low=1)
+    gradient_steps: int = param(1, "gradient steps per SB3 update", low=1)
+    net_arch: list[int] = param([256, 256], "hidden widths of the SB3 networks", low=1, high=4096)
+    exploration_fraction: float = param(
+        0.3, "dqn only: share of training over which epsilon decays", low=0.0, high=1.0
+    )
+    target_update_interval: int = param(500, "dqn only: steps between target syncs", low=1)
+    her_goals: int = param(4, "flat_her: relabelled goals per transition", low=1, high=64)
+    step_cost: float = param(
+        0.0, "subtracted from every env reward, both methods", low=0.0, high=100.0
+    )
+    record_training: bool = param(
+        False, "write training.rrd: each evaluation's greedy paths over env steps"
+    )
+    mass_scale: float = param(
+        1.0, "physics: the point mass's mass scale", low=0.0, high=100.0, low_open=True
+    )
+    damping_scale: float = param(
+        1.0, "physics: joint damping scale", low=0.0, high=100.0, low_open=True
+    )
+    gear_scale: float = param(
+        1.0, "physics: actuator gear scale", low=0.0, high=100.0, low_open=True
+    )
+    torch_threads: int = param(
+        1,
+        "torch threads (small networks: one is fastest, and two runs share 2 cores)",
+        low=1,
+        high=256,
+    )
+
+    def validate(self) -> None:
+        if self.steps % self.eval_every:
+            raise ConfigError(
+                f"steps ({self.steps}) must be a multiple of eval_every ({self.eval_every})"
+            )
+
+    def world_settings(self) -> WorldSettings:
+        physics = {"mass": self.mass_scale, "damping": self.damping_scale, "gear": self.gear_scale}
+        return WorldSettings(
+            self.world, self.maze, self.train_goals, self.max_episode_steps, physics
+        )
+
+
+@dataclass
+class GeneralizeConfig:
+    """The grid's generalisation protocol (``ihrl generalize grid``)."""
+
+    budget: int = param(100, "adaptation episodes per unseen goal", low=1, high=100_000)
+    adapt_eps: float = param(
+        0.05, "worker exploration while adapting, every method alike", low=0.0, high=1.0
+    )
+    methods: list[GridMethod] = param(list(GRID_METHODS), "methods to compare")
+
+
+@dataclass
+class AdaptConfig:
+    """Held-out goals (or changed physics) for a trained neural run (``ihrl generalize WORLD``)."""
+
+    adapt_steps: int = param(10_000, "env steps of adaptation per held-out goal", low=1)
+    adapt_eval_every: int = param(1000, "env steps between greedy evaluations", low=1)
+    adapt_master_eps: float = param(
+        0.3,
+        "master exploration while adapting (it must try codes on a new goal)",
+        low=0.0,
+        high=1.0,
+    )
+    mass_scale: float = param(
+        1.0,
+        "physics transfer (any scale != 1 adapts on the training goals): mass",
+        low=0.0,
+        high=100.0,
+        low_open=True,
+    )
+    damping_scale: float = param(
+        1.0, "physics transfer: joint damping", low=0.0, high=100.0, low_open=True
+    )
+    gear_scale: float = param(
+        1.0, "physics transfer: actuator gear", low=0.0, high=100.0, low_open=True
+    )
+
+    @property
+    def physics_changed(self) -> bool:
+        return (self.mass_scale, self.damping_scale, self.gear_scale) != (1.0, 1.0, 1.0)

@@ -1,0 +1,121 @@
+"""Checkpoints are data: they round-trip exactly, and loading a crafted file runs nothing."""
+
+import base64
+import json
+import pickle
+import shutil
+import zipfile
+
+import numpy as np
+import pytest
+import torch
+
+from experiments import checkpoint
+from experiments.cli import main
+
+
+class Payload:
+    """Unpickling this creates the marker file: proof that loading ran code."""
+
+    def __init__(self, marker):
+        self.marker = str(marker)
+
+    def __reduce__(self):
+        return (open, (self.marker, "w"))
+
+
+def test_tree_round_trips_exactly(tmp_path):
+    state = {
+        "array": np.arange(6, dtype=np.float32).reshape(2, 3),
+        "tensor": torch.randn(3, dtype=torch.float64),
+        "optimizer": {0: {"step": torch.tensor(5.0)}, 1: {}},  # int keys
+        "tuple": (1, 2.5, None, "x"),
+        "rng": np.random.default_rng(7).bit_generator.state,  # 128-bit ints
+        "scalar": np.int64(3),
+    }
+    checkpoint.save(tmp_path, "grid", state)
+    loaded, _ = checkpoint.load(tmp_path, "grid")
+    assert np.array_equal(loaded["array"], state["array"])
+    assert loaded["array"].dtype == np.float32
+    assert torch.equal(loaded["tensor"], state["tensor"])
+    assert torch.equal(loaded["optimizer"][0]["step"], torch.tensor(5.0))
+    assert loaded["tuple"] == (1, 2.5, None, "x") and loaded["scalar"] == 3
+    rng = np.random.default_rng(0)
+    rng.bit_generator.state = loaded["rng"]
+    assert rng.random() == np.random.default_rng(7).random()
+    assert not list(tmp_path.glob("checkpoint.*"))  # no temp or old directory left
+
+
+@pytest.fixture
+def grid_run_copy(tmp_path):
+    out = tmp_path / "run"
+    argv = ["train", "grid", "--steps", "40", "--eval-every", "20", "--n-envs", "4"]
+    assert main([*argv, "--out", str(out), "--no-progress"]) == 0
+    return out
+
+
+def crafted_state_json(run, marker):
+    (run / "checkpoint" / "state.json").write_bytes(pickle.dumps(Payload(marker)))
+
+
+def crafted_npz(run, marker):
+    with (run / "checkpoint" / "arrays.npz").open("wb") as f:
+        np.savez(f, a0=np.array([Payload(marker)], dtype=object))
+
+
+def foreign_version(run, marker):
+    path = run / "checkpoint" / "state.json"
+    tree = json.loads(path.read_text())
+    path.write_text(json.dumps({**tree, "format_version": 1}))
+
+
+def truncated_npz(run, marker):
+    path = run / "checkpoint" / "arrays.npz"
+    path.write_bytes(path.read_bytes()[:100])
+
+
+def legacy_pickle(run, marker):
+    shutil.rmtree(run / "checkpoint")
+    (run / "checkpoint.pkl").write_bytes(pickle.dumps(Payload(marker)))
+
+
+@pytest.mark.parametrize(
+    "damage, words",
+    [
+        (crafted_state_json, "not an ihrl checkpoint"),
+        (crafted_npz, "damaged"),
+        (foreign_version, "format 1"),
+        (truncated_npz, "damaged"),
+        (legacy_pickle, "no checkpoint"),
+    ],
+)
+def test_a_crafted_or_foreign_grid_checkpoint_runs_nothing_and_exits_2(
+    grid_run_copy, tmp_path, capsys, damage, words
+):
+    marker = tmp_path / "pwned"
+    damage(grid_run_copy, marker)
+    capsys.readouterr()
+    assert main(["record", str(grid_run_copy), "--episodes", "2"]) == 2
+    err = capsys.readouterr().err.strip()
+    assert words in err and "\n" not in err and "Traceback" not in err
+    assert not marker.exists()
+    assert not list(grid_run_copy.glob("*.rrd"))
+
+
+def test_a_crafted_sb3_worker_zip_runs_nothing(arena_run, tmp_path):
+    """SB3's ``load`` would unpickle the zip's ``data``; the loader reads tensors only."""
+    run = tmp_path / "arena"
+    shutil.copytree(arena_run, run)
+    marker = tmp_path / "pwned"
+    worker = run / "checkpoint" / "worker.zip"
+    with zipfile.ZipFile(worker) as z:
+        files = {name: z.read(name) for name in z.namelist()}
+    data = json.loads(files["data"])
+    blob = base64.b64encode(pickle.dumps(Payload(marker))).decode()
+    data["policy_class"] = {":type:": "<class 'type'>", ":serialized:": blob}
+    files["data"] = json.dumps(data).encode()
+    with zipfile.ZipFile(worker, "w") as z:
+        for name, content in files.items():
+            z.writestr(name, content)
+    assert main(["record", str(run), "--episodes", "1", "--out", str(tmp_path / "r.rrd")]) == 0
+    assert not marker.exists()
