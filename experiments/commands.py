@@ -5,24 +5,17 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from experiments.config import ConfigError, add_config_args, build_config
-from experiments.settings import AdaptConfig, GeneralizeConfig, GridConfig, Method, NeuralConfig
+from experiments.artifacts import write_artifacts
+from experiments.config import add_config_args, build_config
+from experiments.settings import (
+    AdaptConfig,
+    GeneralizeConfig,
+    GridConfig,
+    Method,
+    NeuralConfig,
+    config_path,
+)
 from experiments.worlds import check_maze_goals
-
-CONFIG_DIR = Path(__file__).with_name("configs")
-
-
-def config_path(name: str | None) -> Path | None:
-    """A shipped config name (``open_4goals``) or a TOML file path."""
-    if name is None:
-        return None
-    shipped = CONFIG_DIR / f"{name}.toml"
-    if shipped.is_file():
-        return shipped
-    if Path(name).is_file():
-        return Path(name)
-    names = ", ".join(sorted(p.stem for p in CONFIG_DIR.glob("*.toml")))
-    raise ConfigError(f"unknown config {name!r}: not a shipped config ({names}) nor a file")
 
 
 def cmd_train_grid(args: argparse.Namespace) -> None:
@@ -40,6 +33,7 @@ def cmd_train_grid(args: argparse.Namespace) -> None:
         training = train_grid.start(config, run_dir)
     try:
         summary = train_grid.run(training, run_dir, progress=not args.no_progress)
+        write_artifacts(training, summary, run_dir)
     except KeyboardInterrupt:
         raise SystemExit(f"interrupted; resume with: ihrl train grid --resume {run_dir}") from None
     print(train_grid.format_summary(summary, run_dir))
@@ -70,6 +64,7 @@ def cmd_train_neural(args: argparse.Namespace) -> None:
         training = train_neural.start(config, run_dir)
     try:
         summary = train_neural.run(training, run_dir, progress=not args.no_progress)
+        write_artifacts(training, summary, run_dir)
     except KeyboardInterrupt:
         raise SystemExit(
             f"interrupted; resume with: ihrl train {args.target} --resume {run_dir}"
@@ -108,7 +103,8 @@ def train_or_load(args: argparse.Namespace, out: Path):
         return train_grid.resume_finished(Path(args.run))
     config = build_config(GridConfig, config_path(args.config), args)
     training = train_grid.start(config, out / "train")
-    train_grid.run(training, out / "train", progress=not args.no_progress)
+    summary = train_grid.run(training, out / "train", progress=not args.no_progress)
+    write_artifacts(training, summary, out / "train")
     return training
 
 

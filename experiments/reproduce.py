@@ -34,9 +34,9 @@ def _one_seed(job: tuple[str, int, Path, bool, int]) -> dict:
     import torch
 
     from experiments import generalize_grid, train_grid
-    from experiments.commands import config_path
+    from experiments.artifacts import write_artifacts
     from experiments.config import build_config
-    from experiments.settings import GeneralizeConfig, GridConfig
+    from experiments.settings import GeneralizeConfig, GridConfig, config_path
 
     torch.set_num_threads(1)
     name, seed, out, generalize, budget = job
@@ -45,6 +45,7 @@ def _one_seed(job: tuple[str, int, Path, bool, int]) -> dict:
     run_dir = out / name / f"seed{seed}"
     training = train_grid.start(config, run_dir)
     summary = train_grid.run(training, run_dir, progress=False)
+    write_artifacts(training, summary, run_dir)
     summary["mi_over_log_k"] = summary["mutual_information_nats"] / max(
         summary["mutual_information_max_nats"], 1e-12
     )

@@ -103,17 +103,10 @@ def read_config(run_dir: Path, kind: str) -> dict:
     return config
 
 
-def finish_run(training, run_dir: Path, draw_figures) -> dict:
-    """The end of every run: final summary to ``metrics.json``, ``training.rrd`` when the run
-    kept snapshots, then ``draw_figures(training, summary, fig_dir)`` (None: no figures)."""
+def write_summary(training, run_dir: Path) -> dict:
+    """The end of every run: the final summary, written to ``metrics.json``."""
     summary = training.summary()
     write_json(run_dir / "metrics.json", summary)
-    if training.config.record_training:
-        from experiments.record import save_training_recording
-
-        save_training_recording(training, run_dir)
-    if draw_figures is not None:
-        draw_figures(training, summary, run_dir / "figures")
     return summary
 
 

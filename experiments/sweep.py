@@ -26,15 +26,17 @@ METRICS = (
 
 def _one_job(job: tuple[str, str, int, Path, int]) -> dict:
     from experiments import generalize_neural, train_neural
-    from experiments.commands import config_path
+    from experiments.artifacts import write_artifacts
     from experiments.config import build_config
-    from experiments.settings import AdaptConfig, NeuralConfig
+    from experiments.settings import AdaptConfig, NeuralConfig, config_path
 
     name, method, seed, out, adapt_steps = job
     config = build_config(NeuralConfig, config_path(name), None)
     config.method, config.seed = method, seed
     run_dir = out / method / f"seed{seed}"
-    summary = train_neural.run(train_neural.start(config, run_dir), run_dir, progress=False)
+    training = train_neural.start(config, run_dir)
+    summary = train_neural.run(training, run_dir, progress=False)
+    write_artifacts(training, summary, run_dir)
     mi = summary["mutual_information_nats"]
     summary["mi_over_log_k"] = None if mi is None else mi / summary["mutual_information_max_nats"]
     if adapt_steps > 0:

@@ -1,7 +1,7 @@
 """``ihrl train grid``: the tabular hierarchy (Algorithm 1) on a grid maze, with a run directory.
 
 The loop is CleanRL-plain: step the batched envs, learn online, evaluate greedily every
-``eval_every`` vector steps, checkpoint atomically, and write figures at the end.
+``eval_every`` vector steps, checkpoint atomically, and write the summary at the end.
 """
 
 from __future__ import annotations
@@ -143,7 +143,7 @@ class GridTraining:
         row = {"iteration": self.iteration, "env_steps": env_steps, "epsilon": self.epsilon()}
         row.update(measures)
         if self.config.record_training:
-            from experiments.record import tabular_recorded
+            from experiments.episodes import tabular_recorded
 
             self.snapshots.append((env_steps, [vars(e) for e in tabular_recorded(self, episodes)]))
         for term in ("env", "posterior", "planner"):
@@ -189,7 +189,6 @@ def run(
     run_dir: Path,
     progress: bool = True,
     stop_at: int | None = None,
-    figures: bool = True,
 ) -> dict | None:
     """Train to ``config.steps``, evaluating and checkpointing every ``eval_every`` steps.
 
@@ -218,9 +217,7 @@ def run(
             bar.close()
             return None
     bar.close()
-    from experiments import plots
-
-    return rundir.finish_run(training, run_dir, plots.training_figures if figures else None)
+    return rundir.write_summary(training, run_dir)
 
 
 SUMMARY_KEYS = (

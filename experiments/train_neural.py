@@ -184,7 +184,7 @@ class NeuralTraining:
         episodes = self.greedy()
         row.update(self.measure(episodes))
         if self.config.record_training:
-            from experiments.record import neural_recorded
+            from experiments.episodes import neural_recorded
 
             recorded = [vars(e) for e in neural_recorded(self, episodes)]
             self.snapshots.append((self.env_steps, recorded))
@@ -380,7 +380,6 @@ def run(
     run_dir: Path,
     progress: bool = True,
     stop_at: int | None = None,
-    figures: bool = True,
 ) -> dict | None:
     """Train to ``config.steps``; ``stop_at`` ends early after a checkpoint (an interruption)."""
     c = training.config
@@ -414,9 +413,7 @@ def run(
         if training.env_steps < c.steps:
             return None
         training.save(run_dir)  # SB3 takes one more gradient step after the last callback
-    from experiments import plots
-
-    return rundir.finish_run(training, run_dir, plots.neural_figures if figures else None)
+    return rundir.write_summary(training, run_dir)
 
 
 def start(config: NeuralConfig, out: Path) -> NeuralTraining:

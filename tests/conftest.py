@@ -26,5 +26,5 @@ def arena_run(tmp_path_factory):
             "max_episode_steps": 40,
         },
     )
-    train_neural.run(train_neural.start(config, out), out, progress=False, figures=False)
+    train_neural.run(train_neural.start(config, out), out, progress=False)
     return out

@@ -40,7 +40,7 @@ def test_planner_reward_zero_for_one_code_negative_with_switches():
 
 def test_two_goals_two_codes_are_recovered_and_separated(tmp_path):
     training = start(tiny_config(), tmp_path)
-    summary = run(training, tmp_path, progress=False, figures=False)
+    summary = run(training, tmp_path, progress=False)
     assert summary["train_win_rate"] == 1.0
     assert summary["median_path_ratio"] == 1.0
     table = np.array(summary["code_goal_contingency"])
@@ -55,11 +55,11 @@ def _strip_clock(summary: dict) -> dict:
 
 def test_same_seed_same_metrics_and_resume_matches(tmp_path):
     a, b, c = tmp_path / "a", tmp_path / "b", tmp_path / "c"
-    full = run(start(tiny_config(steps=300), a), a, progress=False, figures=False)
-    again = run(start(tiny_config(steps=300), b), b, progress=False, figures=False)
+    full = run(start(tiny_config(steps=300), a), a, progress=False)
+    again = run(start(tiny_config(steps=300), b), b, progress=False)
     assert _strip_clock(full) == _strip_clock(again)
     assert run(start(tiny_config(steps=300), c), c, progress=False, stop_at=100) is None
-    resumed = run(resume(c), c, progress=False, figures=False)
+    resumed = run(resume(c), c, progress=False)
     assert _strip_clock(resumed) == _strip_clock(full)
     rows = [json.loads(line) for line in (c / "metrics.jsonl").read_text().splitlines()]
     assert [r["iteration"] for r in rows] == [100, 200, 300]
@@ -148,7 +148,7 @@ def test_greedy_training_is_deterministic_given_state():
 
 def test_reselect_mode_learns_and_logs_the_planner_term(tmp_path):
     config = tiny_config(code_mode="reselect", reselect_every=2)
-    summary = run(start(config, tmp_path), tmp_path, progress=False, figures=False)
+    summary = run(start(config, tmp_path), tmp_path, progress=False)
     assert summary["train_win_rate"] == 1.0
     rows = [json.loads(line) for line in (tmp_path / "metrics.jsonl").read_text().splitlines()]
     assert min(r["train_return_planner"] for r in rows) < 0.0  # switches were charged

@@ -20,7 +20,7 @@ def grid_run(tmp_path_factory):
     config = from_dict(
         train_grid.GridConfig, {"maze": "open", "codes": 4, "steps": 1500, "eval_every": 500}
     )
-    train_grid.run(train_grid.start(config, out), out, progress=False, figures=False)
+    train_grid.run(train_grid.start(config, out), out, progress=False)
     return out
 
 

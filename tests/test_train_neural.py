@@ -75,7 +75,7 @@ def test_interrupted_run_resumes_from_its_checkpoint(tmp_path, world):
     assert train_neural.run(training, tmp_path, progress=False, stop_at=500) is None
     resumed = train_neural.resume(tmp_path)
     assert resumed.env_steps == 500 and len(resumed.history) == 1
-    summary = train_neural.run(resumed, tmp_path, progress=False, figures=False)
+    summary = train_neural.run(resumed, tmp_path, progress=False)
     assert summary["env_steps"] == 1000
     lines = (tmp_path / "metrics.jsonl").read_text().splitlines()
     assert [json.loads(line)["env_steps"] for line in lines] == [500, 1000]
@@ -83,7 +83,7 @@ def test_interrupted_run_resumes_from_its_checkpoint(tmp_path, world):
 
 def test_save_then_load_gives_identical_actions_and_codes(tmp_path):
     training = train_neural.start(tiny_config(), tmp_path)
-    train_neural.run(training, tmp_path, progress=False, figures=False)
+    train_neural.run(training, tmp_path, progress=False)
     loaded = train_neural.load_run(tmp_path)
     rng = np.random.default_rng(0)
     obs = {
@@ -169,7 +169,7 @@ def test_same_seed_gives_identical_metrics(tmp_path):
     summaries = []
     for name in ("a", "b"):
         out = tmp_path / name
-        train_neural.run(train_neural.start(tiny_config(seed=3), out), out, False, figures=False)
+        train_neural.run(train_neural.start(tiny_config(seed=3), out), out, False)
         summary = json.loads((out / "metrics.json").read_text())
         summary.pop("wall_clock_s")
         summaries.append((summary, (out / "metrics.jsonl").read_text()))

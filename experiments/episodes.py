@@ -1,0 +1,79 @@
+"""Greedy episodes as pictures: positions in the world's plot coordinates, codes, beliefs.
+
+What training keeps of each evaluation (``record_training``) and what recordings draw; plain
+arrays, so a checkpoint stores them as data. No rerun, no matplotlib here.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+
+@dataclass
+class RecordedEpisode:
+    """One greedy episode in the world's picture coordinates."""
+
+    points: np.ndarray  # (T + 1, 2)
+    codes: np.ndarray  # (T,)
+    log_q: np.ndarray | None  # (T, K) posterior log-beliefs, None for a flat run
+    env_reward: np.ndarray  # (T,)
+    goal: np.ndarray  # (2,)
+    goal_label: str
+    success: bool
+    fingertips: np.ndarray | None = None  # (T + 1, 5, 3) on the hand
+
+
+def tabular_recorded(training, records: list) -> list[RecordedEpisode]:
+    """Tabular greedy episodes (state ids) as recorded episodes in (col, row) coordinates."""
+    from agents.metrics import snippets_of
+    from agents.tabular import visited_states
+
+    spec, window = training.spec, training.config.window
+    cells = np.array(spec.free_cells, dtype=float)[:, ::-1]
+    episodes = []
+    for ep in records:
+        states, actions, codes = snippets_of([ep], window)
+        log_q = training.posterior.log_probs(training.posterior.tokens(states, actions))
+        reward = np.zeros(len(codes))
+        reward[-1] = float(ep.success)
+        episodes.append(
+            RecordedEpisode(
+                points=cells[visited_states(spec, ep)],
+                codes=codes,
+                log_q=log_q,
+                env_reward=reward,
+                goal=cells[ep.goal],
+                goal_label=str(spec.free_cells[ep.goal]),
+                success=ep.success,
+            )
+        )
+    return episodes
+
+
+def neural_recorded(training, greedy: list[dict]) -> list[RecordedEpisode]:
+    """Neural-run greedy episodes as recorded episodes in the world's picture coordinates."""
+    world = training.eval_env.unwrapped
+    episodes = []
+    for ep in greedy:
+        codes = np.asarray(ep["codes"], dtype=np.int64)
+        log_q = None
+        if training.hierarchical and len(ep["snippets"]):
+            log_q = training.hierarchy.posterior.log_probs(np.stack(ep["snippets"]))
+        reward = np.zeros(len(codes))
+        reward[-1] = float(ep["success"])
+        hand = training.config.world == "hand"
+        episodes.append(
+            RecordedEpisode(
+                points=world.plot_xy(np.asarray(ep["positions"])),
+                codes=codes,
+                log_q=log_q,
+                env_reward=reward,
+                goal=world.goal_point(ep["goal"]),
+                goal_label=world.goal_name(ep["goal"]),
+                success=ep["success"],
+                fingertips=np.asarray(ep["positions"]).reshape(-1, 5, 3) if hand else None,
+            )
+        )
+    return episodes
