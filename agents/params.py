@@ -47,6 +47,12 @@ class CoreParams:
     lam: float = param(0.05, "weight of the planner's switch penalty", low=0.0, high=100.0)
 
 
+def redefault(cls: type, name: str, default: Any) -> Any:
+    """``cls``'s field ``name`` with another default; description and range stay declared once."""
+    (base,) = (f for f in dataclasses.fields(cls) if f.name == name)
+    return dataclasses.field(default=default, metadata=base.metadata)
+
+
 @dataclass
 class TabularParams(CoreParams):
     """The tabular hierarchy (the grid): Q tables for master and worker."""
@@ -72,9 +78,9 @@ class NeuralParams(CoreParams):
     ``reselect_every`` and ``lam`` default higher than on the grid: continuous episodes are
     longer and SAC's rewards are on another scale."""
 
-    reselect_every: int = param(10, "m, steps between re-selections (reselect mode)", low=1)
-    beta: float = param(0.05, "weight of the posterior (MI) reward", low=0.0, high=100.0)
-    lam: float = param(0.1, "weight of the planner's switch penalty", low=0.0, high=100.0)
+    reselect_every: int = redefault(CoreParams, "reselect_every", 10)
+    beta: float = redefault(CoreParams, "beta", 0.05)
+    lam: float = redefault(CoreParams, "lam", 0.1)
     posterior_arch: PosteriorArch = param(
         "mlp", "posterior network: mlp, conv (1-D convolution over the window) or gru"
     )

@@ -282,10 +282,10 @@ class NeuralTraining:
             run_dir, KIND, self.state(), extra_files=lambda d: self.model.save(d / "worker.zip")
         )
 
-    def load(self, run_dir: Path) -> None:
-        """Load the newest checkpoint without running code from it: the model is built from
-        the config and gets the zip's tensors only (``load_data=False``, ``weights_only``)."""
-        state, ckpt = checkpoint.load(run_dir, KIND)
+    def load_state(self, state: dict, ckpt: Path) -> None:
+        """Take a checkpoint (read by :func:`checkpoint.load`) without running code from it:
+        the model is built from the config and gets the zip's tensors only (``load_data=False``,
+        ``weights_only``)."""
         self.hierarchy.load_state(state["hierarchy"])
         self.history, self.wall_clock_s = state["history"], state["wall_clock_s"]
         self._episodes, self.snapshots = state["episodes"], state["snapshots"]
@@ -427,9 +427,9 @@ def load_run(run_dir: Path, overrides: dict | None = None) -> NeuralTraining:
     """Rebuild a run from its ``config.json`` (with ``overrides``), load its newest checkpoint."""
     run_dir = Path(run_dir)
     config = from_dict(NeuralConfig, {**read_config(run_dir, KIND), **(overrides or {})})
-    checkpoint.latest(run_dir)
+    state, ckpt = checkpoint.load(run_dir, KIND)  # a bad checkpoint fails before the build
     training = NeuralTraining(config)
-    training.load(run_dir)
+    training.load_state(state, ckpt)
     return training
 
 
