@@ -4,11 +4,11 @@ from __future__ import annotations
 
 import numpy as np
 
+from agents.episode import Episode
 from agents.posterior import SnippetPosterior
-from agents.tabular import EpisodeRecord
 
 
-def snippets_of(episodes: list[EpisodeRecord], window: int) -> tuple[np.ndarray, np.ndarray]:
+def snippets_of(episodes: list[Episode], window: int) -> tuple[np.ndarray, np.ndarray]:
     """Every step's window of the last ``window`` (state, action) pairs, and its code."""
     states, actions, codes = [], [], []
     for ep in episodes:
@@ -26,7 +26,7 @@ def snippets_of(episodes: list[EpisodeRecord], window: int) -> tuple[np.ndarray,
 
 
 def interpretability(
-    episodes: list[EpisodeRecord], posterior: SnippetPosterior, n_codes: int
+    episodes: list[Episode], posterior: SnippetPosterior, n_codes: int
 ) -> dict[str, float]:
     """Posterior accuracy and I(c; xi) on the snippets of ``episodes`` (tabular posterior)."""
     states, actions, codes = snippets_of(episodes, posterior.window)
@@ -49,21 +49,37 @@ def information(log_q: np.ndarray, codes: np.ndarray, n_codes: int) -> dict[str,
     }
 
 
-def contingency(episodes: list[EpisodeRecord], goals: list[int], n_codes: int) -> np.ndarray:
-    """Steps spent under each code (columns) in the episodes of each goal (rows)."""
-    table = np.zeros((len(goals), n_codes), dtype=np.int64)
-    row = {g: i for i, g in enumerate(goals)}
-    for ep in episodes:
-        np.add.at(table[row[ep.goal]], np.asarray(ep.codes, dtype=np.int64), 1)
+def contingency(episodes: list[Episode], rows: list[int], n_codes: int) -> np.ndarray:
+    """Steps spent under each code (columns) per goal (rows): ``rows[i]`` is episode i's row."""
+    table = np.zeros((max(rows, default=-1) + 1, n_codes), dtype=np.int64)
+    for ep, row in zip(episodes, rows, strict=True):
+        np.add.at(table[row], np.asarray(ep.codes, dtype=np.int64), 1)
     return table
 
 
-def performance(episodes: list[EpisodeRecord], distances: np.ndarray, start: int) -> dict:
-    """Win rate, median path length over the BFS optimum, share of single-code episodes."""
+def performance(episodes: list[Episode]) -> dict:
+    """Win rate, median path length over the BFS optimum (where one is known), median steps
+    of the successful episodes, share of single-code episodes."""
     wins = [ep for ep in episodes if ep.success]
-    ratios = [ep.length / max(int(distances[start, ep.goal]), 1) for ep in wins]
+    ratios = [ep.length / max(ep.optimal_length, 1) for ep in wins if ep.optimal_length is not None]
     return {
         "win_rate": len(wins) / max(len(episodes), 1),
         "median_path_ratio": float(np.median(ratios)) if ratios else None,
+        "median_steps_to_goal": float(np.median([ep.length for ep in wins])) if wins else None,
         "single_code_share": float(np.mean([len(set(ep.codes)) == 1 for ep in episodes])),
     }
+
+
+def fingertip_motion(positions: list[np.ndarray], codes: list, n_codes: int) -> np.ndarray:
+    """(K, tips): metres each fingertip travels per episode under each code (which fingers a
+    code moves). ``positions`` are per-episode (T + 1, 3 * tips) achieved goals (x, y, z per
+    tip), ``codes`` (T,) each."""
+    tips = np.asarray(positions[0]).shape[-1] // 3 if positions else 0
+    total = np.zeros((n_codes, tips))
+    episodes = np.zeros(n_codes)
+    for pos, cs in zip(positions, codes, strict=True):
+        steps = np.linalg.norm(np.diff(np.asarray(pos).reshape(-1, tips, 3), axis=0), axis=2)
+        cs = np.asarray(cs, dtype=np.int64)
+        np.add.at(total, cs, steps)
+        episodes[np.unique(cs)] += 1
+    return total / np.maximum(episodes, 1)[:, None]

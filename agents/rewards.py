@@ -42,3 +42,9 @@ def posterior_reward(log_q_code: np.ndarray, n_codes: int) -> np.ndarray:
 def planner_reward(previous_codes: np.ndarray, codes: np.ndarray, first_step: np.ndarray):
     """-1 on a step whose code differs from the previous step's in the same episode, else 0."""
     return -((previous_codes != codes) & ~first_step).astype(np.float64)
+
+
+def smdp_target(ret, steps, boot, terminal, gamma: float):
+    """The master's SMDP target: the segment's discounted return plus gamma^k times the value
+    where it ended, unless the episode terminated there."""
+    return ret + gamma**steps * boot * (1.0 - terminal)

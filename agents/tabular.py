@@ -6,17 +6,13 @@ protocol adapts an independent copy per unseen goal, all stepped together in one
 
 from __future__ import annotations
 
-import dataclasses
-from dataclasses import dataclass, field
-
 import numpy as np
 
+from agents.episode import TERMS, Episode, Segment
 from agents.params import TabularParams
 from agents.posterior import PosteriorTrainer, SnippetPosterior
-from agents.rewards import RewardTerms, planner_reward, posterior_reward
+from agents.rewards import RewardTerms, planner_reward, posterior_reward, smdp_target
 from envs.grid import BatchedGridMaze
-
-TERMS = ("env", "posterior", "planner")
 
 
 class TabularHierarchy:
@@ -46,6 +42,22 @@ class TabularHierarchy:
         for name in self.TABLES:
             setattr(self, name, state[name])
 
+    def worker_update(self, cp, s, c, a, reward, s_next, terminated, p: TabularParams) -> None:
+        """One Q-learning step per transition (copy, state, code, action) -> next state."""
+        q = self.worker_q
+        boot = q[cp, s_next, c].max(axis=1) * (1.0 - terminated)
+        target = reward + p.gamma * boot
+        q_sa = q[cp, s, c, a]
+        q[cp, s, c, a] = q_sa + p.worker_lr * (target - q_sa)
+        self.worker_visits[cp, s, c, a] += 1
+
+    def master_update(self, cp, s0, g, c, ret, k, s1, term, lr: float, gamma: float) -> None:
+        """One SMDP Q-learning step per closed segment: code c taken at s0 for goal g ran k
+        steps to s1 (``term``: the episode ended there) and earned discounted return ``ret``."""
+        q = self.master_q
+        target = smdp_target(ret, k, q[cp, s1, g].max(axis=1), term, gamma)
+        q[cp, s0, g, c] += lr * (target - q[cp, s0, g, c])
+
     def replicate(self, copies: int) -> TabularHierarchy:
         """``copies`` independent clones of copy 0 (one per goal to adapt on)."""
         clone = TabularHierarchy.__new__(TabularHierarchy)
@@ -70,23 +82,69 @@ def epsilon_greedy(values: np.ndarray, epsilon: float, rng: np.random.Generator)
     return np.where(explore, rng.integers(k, size=n), best)
 
 
-@dataclass
-class EpisodeRecord:
-    """One finished episode of one env."""
-
-    env: int
-    goal: int
-    success: bool
-    length: int
-    states: list[int] = field(default_factory=list)
-    actions: list[int] = field(default_factory=list)
-    codes: list[int] = field(default_factory=list)
-    returns: dict[str, float] = field(default_factory=dict)
-
-
-def visited_states(spec, ep: EpisodeRecord) -> list[int]:
+def visited_states(spec, ep: Episode) -> list[int]:
     """Every state of the episode in order, including the one its last move led to."""
     return [*ep.states, int(spec.transitions[ep.states[-1], ep.actions[-1]])]
+
+
+class RunningEpisodes:
+    """What the current episode of each of ``n`` batched envs has gathered so far: its step
+    count, the window of the last (state, action) pairs the posterior reads, the summed
+    reward terms and, when recording, the full trace."""
+
+    FIELDS = ("t", "hist_s", "hist_a", "terms", "traces")
+
+    def __init__(self, n: int, window: int, record: bool) -> None:
+        self.record = record
+        self.t = np.zeros(n, dtype=np.int64)
+        self.hist_s = np.full((n, window), -1, dtype=np.int64)
+        self.hist_a = np.full((n, window), -1, dtype=np.int64)
+        self.terms = np.zeros((n, len(TERMS)))
+        self.traces: list[list[tuple[int, int, int]]] = [[] for _ in range(n)]
+
+    def push_window(self, states: np.ndarray, actions: np.ndarray) -> None:
+        self.hist_s = np.roll(self.hist_s, -1, axis=1)
+        self.hist_a = np.roll(self.hist_a, -1, axis=1)
+        self.hist_s[:, -1], self.hist_a[:, -1] = states, actions
+
+    def add(self, states, actions, codes, terms: RewardTerms) -> None:
+        self.t += 1
+        self.terms += np.stack([terms.env, terms.posterior, terms.planner], axis=1)
+        if self.record:
+            for i, trace in enumerate(self.traces):
+                trace.append((int(states[i]), int(actions[i]), int(codes[i])))
+
+    def finish(self, idx: np.ndarray, goals, terminated, keep: np.ndarray) -> list[Episode]:
+        """End the episodes of envs ``idx``; the ones in ``keep`` are returned as episodes."""
+        episodes = []
+        for i in idx[keep[idx]]:
+            ep = Episode(
+                env=int(i),
+                goal=int(goals[i]),
+                success=bool(terminated[i]),
+                length=int(self.t[i]),
+                returns=dict(zip(TERMS, self.terms[i].tolist(), strict=True)),
+            )
+            if self.record:
+                ep.states, ep.actions, ep.codes = (
+                    list(v) for v in zip(*self.traces[i], strict=True)
+                )
+            episodes.append(ep)
+        for i in idx:
+            self.traces[i] = []
+        self.t[idx] = 0
+        self.hist_s[idx] = -1
+        self.hist_a[idx] = -1
+        self.terms[idx] = 0.0
+        return episodes
+
+    def state(self) -> dict:
+        return {name: getattr(self, name) for name in self.FIELDS}
+
+    def load_state(self, state: dict) -> None:
+        for name in self.FIELDS:
+            setattr(self, name, state[name])
+        self.traces = [[tuple(step) for step in trace] for trace in state["traces"]]
 
 
 class HierarchyRunner:
@@ -115,7 +173,7 @@ class HierarchyRunner:
         self.window = params.window
         self._segments: list[tuple[np.ndarray, ...]] = []
         self._vector_steps = 0
-        self.episodes: list[EpisodeRecord] = []
+        self.episodes: list[Episode] = []
         self.reset_all()
 
     # ----------------------------------------------------------------- episode state
@@ -123,47 +181,30 @@ class HierarchyRunner:
         n = self.env.n
         goals = self._draw_goals(n) if len(self.goal_pool) != n else self.goal_pool
         self.env.reset(goals=goals, starts=self.starts)
-        self.t = np.zeros(n, dtype=np.int64)
+        self.running = RunningEpisodes(n, self.window, self.record)
         self.codes = np.zeros(n, dtype=np.int64)
-        self.hist_s = np.full((n, self.window), -1, dtype=np.int64)
-        self.hist_a = np.full((n, self.window), -1, dtype=np.int64)
-        self.seg_start = self.env.states.copy()
-        self.seg_code = np.zeros(n, dtype=np.int64)
-        self.seg_return = np.zeros(n)
-        self.seg_len = np.zeros(n, dtype=np.int64)
-        self.ep_terms = np.zeros((n, 3))
-        self._traces: list[list[tuple[int, int, int]]] = [[] for _ in range(n)]
-
-    EPISODE_STATE = (
-        "t",
-        "codes",
-        "hist_s",
-        "hist_a",
-        "seg_start",
-        "seg_code",
-        "seg_return",
-        "seg_len",
-        "ep_terms",
-    )
+        zeros = np.zeros(n, dtype=np.int64)
+        self.seg = Segment(self.env.states.copy(), zeros.copy(), np.zeros(n), zeros.copy())
 
     def state(self) -> dict:
         """The episodes in progress and the segments not yet learned from (exact resume)."""
         return {
-            **{name: getattr(self, name) for name in self.EPISODE_STATE},
+            "running": self.running.state(),
+            "codes": self.codes,
+            "segment": vars(self.seg),
             "segments": list(self._segments),
             "vector_steps": self._vector_steps,
-            "traces": self._traces,
-            "episodes": [dataclasses.asdict(ep) for ep in self.episodes],
+            "episodes": [vars(ep) for ep in self.episodes],
             "env": self.env.state(),
         }
 
     def load_state(self, state: dict) -> None:
-        for name in self.EPISODE_STATE:
-            setattr(self, name, state[name])
+        self.running.load_state(state["running"])
+        self.codes = state["codes"]
+        self.seg = Segment(**state["segment"])
         self._segments = list(state["segments"])
         self._vector_steps = state["vector_steps"]
-        self._traces = [[tuple(step) for step in trace] for trace in state["traces"]]
-        self.episodes = [EpisodeRecord(**ep) for ep in state["episodes"]]
+        self.episodes = [Episode(**ep) for ep in state["episodes"]]
         self.env.load_state(state["env"])
 
     def _draw_goals(self, k: int) -> np.ndarray:
@@ -184,64 +225,58 @@ class HierarchyRunner:
         Envs outside ``active`` still move but neither learn nor report episodes (the
         generalisation protocol uses this to give every goal exactly one episode per round).
         """
-        agent, p, env = self.agent, self.params, self.env
-        states, goals, cp = env.states.copy(), env.goals.copy(), self.copy
-        first = self.t == 0
-        boundary = first | (
-            (self.t % p.reselect_every == 0) if p.code_mode == "reselect" else first
-        )
+        env, run = self.env, self.running
+        first = run.t == 0
+        states, goals = env.states.copy(), env.goals.copy()
         live = np.ones(env.n, dtype=bool) if active is None else active
-        if learn_master and (boundary & ~first & live).any():
-            self._close_segments(boundary & ~first & live, states, np.zeros_like(first))
         previous = self.codes.copy()
-        if boundary.any():
-            idx = np.flatnonzero(boundary)
-            q = agent.master_q[cp[idx], states[idx], goals[idx]]
-            self.codes[idx] = epsilon_greedy(q, eps_master, self.rng)
-            self.seg_start[idx], self.seg_code[idx] = states[idx], self.codes[idx]
-            self.seg_return[idx], self.seg_len[idx] = 0.0, 0
-        codes = self.codes
-        actions = epsilon_greedy(agent.worker_q[cp, states, codes], eps_worker, self.rng)
+        self._choose_codes(states, first, live, eps_master, learn_master)
+        actions = epsilon_greedy(
+            self.agent.worker_q[self.copy, states, self.codes], eps_worker, self.rng
+        )
         nxt, r_env, terminated, truncated = env.step(actions)
-        agent.seen_next[states, actions] = nxt
-
-        self.hist_s = np.roll(self.hist_s, -1, axis=1)
-        self.hist_a = np.roll(self.hist_a, -1, axis=1)
-        self.hist_s[:, -1], self.hist_a[:, -1] = states, actions
-        terms = self._reward_terms(r_env, previous, codes, first)
-        reward = terms.total
-
+        self.agent.seen_next[states, actions] = nxt
+        run.push_window(states, actions)
+        terms = self._reward_terms(r_env, previous, self.codes, first)
         if learn_worker:
             i = np.flatnonzero(live)
-            ci, si, ki, ai, ni = cp[i], states[i], codes[i], actions[i], nxt[i]
-            boot = agent.worker_q[ci, ni, ki].max(axis=1) * (1.0 - terminated[i])
-            target = reward[i] + p.gamma * boot
-            q_sa = agent.worker_q[ci, si, ki, ai]
-            agent.worker_q[ci, si, ki, ai] = q_sa + p.worker_lr * (target - q_sa)
-            agent.worker_visits[ci, si, ki, ai] += 1
-
-        self.seg_return += p.gamma**self.seg_len * terms.master
-        self.seg_len += 1
-        self.t += 1
-        self.ep_terms += np.stack([terms.env, terms.posterior, terms.planner], axis=1)
-        if self.record:
-            for i in range(env.n):
-                self._traces[i].append((int(states[i]), int(actions[i]), int(codes[i])))
-
+            moved = (self.copy, states, self.codes, actions, terms.total, nxt, terminated)
+            self.agent.worker_update(*(v[i] for v in moved), self.params)
+        self.seg.add(terms.master, self.params.gamma)
+        run.add(states, actions, self.codes, terms)
         done = terminated | truncated
         if done.any():
             if learn_master:
                 self._close_segments(done & live, nxt, terminal=terminated)
-            self._finish_episodes(np.flatnonzero(done), goals, terminated, resample_goals, live)
+            idx = np.flatnonzero(done)
+            self.episodes += run.finish(idx, goals, terminated, keep=live)
+            if resample_goals and len(self.goal_pool) != env.n:
+                env.goals[idx] = self._draw_goals(len(idx))
         self._vector_steps += 1
-        if learn_master and self._vector_steps % p.master_update_every == 0:
+        if learn_master and self._vector_steps % self.params.master_update_every == 0:
             self.update_master()
         return done
+
+    def _choose_codes(self, states, first, live, eps_master: float, learn_master: bool) -> None:
+        """At a decision point (an episode's first step, and every m steps in re-select mode)
+        close the running segment and let the master pick the next code."""
+        p = self.params
+        boundary = first | (
+            (self.running.t % p.reselect_every == 0) if p.code_mode == "reselect" else first
+        )
+        if learn_master and (boundary & ~first & live).any():
+            self._close_segments(boundary & ~first & live, states, np.zeros_like(first))
+        if boundary.any():
+            idx = np.flatnonzero(boundary)
+            q = self.agent.master_q[self.copy[idx], states[idx], self.env.goals[idx]]
+            self.codes[idx] = epsilon_greedy(q, eps_master, self.rng)
+            self.seg.start[idx], self.seg.code[idx] = states[idx], self.codes[idx]
+            self.seg.ret[idx], self.seg.steps[idx] = 0.0, 0
 
     def _reward_terms(self, r_env, previous, codes, first) -> RewardTerms:
         p = self.params
         if self.posterior is not None and p.beta != 0.0:
-            tokens = self.posterior.tokens(self.hist_s, self.hist_a)
+            tokens = self.posterior.tokens(self.running.hist_s, self.running.hist_a)
             log_q = self.posterior.log_probs(tokens)[np.arange(len(codes)), codes]
             r_post = posterior_reward(log_q, p.codes)
             if self.posterior_trainer is not None:
@@ -252,54 +287,18 @@ class HierarchyRunner:
         return RewardTerms(r_env, r_post, r_plan, p.beta, p.lam)
 
     def _close_segments(self, mask, end_states, terminal) -> None:
-        idx = np.flatnonzero(mask)
-        self._segments.append(
-            (
-                self.copy[idx],
-                self.seg_start[idx],
-                self.env.goals[idx].copy(),
-                self.seg_code[idx],
-                self.seg_return[idx],
-                self.seg_len[idx],
-                end_states[idx].copy(),
-                terminal[idx].astype(np.float64),
-            )
-        )
+        """Queue the segments of envs in ``mask`` for the master's next update."""
+        idx, seg = np.flatnonzero(mask), self.seg
+        fields = (self.copy, seg.start, self.env.goals, seg.code, seg.ret, seg.steps, end_states)
+        self._segments.append((*(f[idx] for f in fields), terminal[idx].astype(np.float64)))
 
     def update_master(self) -> None:
         """SMDP Q-learning on the segments collected since the last update, in order."""
-        q, p = self.agent.master_q, self.params
-        for cp, s0, g, c, ret, k, s1, term in self._segments:
-            boot = q[cp, s1, g].max(axis=1) * (1.0 - term)
-            target = ret + p.gamma**k * boot
-            q[cp, s0, g, c] += p.master_lr * (target - q[cp, s0, g, c])
+        for segments in self._segments:
+            self.agent.master_update(*segments, self.params.master_lr, self.params.gamma)
         self._segments.clear()
 
-    def _finish_episodes(self, idx, goals, terminated, resample_goals, live) -> None:
-        for i in idx[live[idx]]:
-            rec = EpisodeRecord(
-                env=int(i),
-                goal=int(goals[i]),
-                success=bool(terminated[i]),
-                length=int(self.t[i]),
-                returns=dict(zip(TERMS, self.ep_terms[i].tolist(), strict=True)),
-            )
-            if self.record:
-                trace = self._traces[i]
-                rec.states = [s for s, _, _ in trace]
-                rec.actions = [a for _, a, _ in trace]
-                rec.codes = [c for _, _, c in trace]
-            self.episodes.append(rec)
-        for i in idx:
-            self._traces[i] = []
-        if resample_goals and len(self.goal_pool) != self.env.n:
-            self.env.goals[idx] = self._draw_goals(len(idx))
-        self.t[idx] = 0
-        self.hist_s[idx] = -1
-        self.hist_a[idx] = -1
-        self.ep_terms[idx] = 0.0
-
-    def take_episodes(self) -> list[EpisodeRecord]:
+    def take_episodes(self) -> list[Episode]:
         episodes, self.episodes = self.episodes, []
         return episodes
 
@@ -313,7 +312,7 @@ def greedy_episodes(
     max_steps: int,
     copy_of_env: np.ndarray | None = None,
     starts: np.ndarray | None = None,
-) -> list[EpisodeRecord]:
+) -> list[Episode]:
     """One greedy episode per goal (no exploration, no learning), with full traces, in order.
 
     Episodes start at ``starts`` (state ids, one per goal) or at the maze's start cells.
@@ -330,7 +329,7 @@ def greedy_episodes(
         record=True,
         starts=starts,
     )
-    finished: dict[int, EpisodeRecord] = {}
+    finished: dict[int, Episode] = {}
     for _ in range(max_steps):
         runner.step(0.0, 0.0, learn_worker=False, learn_master=False, resample_goals=False)
         for rec in runner.take_episodes():

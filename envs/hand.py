@@ -23,19 +23,6 @@ FINGERS = ("first", "middle", "ring", "little", "thumb")  # HandReach's fingerti
 SUCCESS_DISTANCE = 0.01  # upstream's distance_threshold (metres, over all 15 numbers)
 
 
-def fingertip_motion(positions: list[np.ndarray], codes: list, n_codes: int) -> np.ndarray:
-    """(K, 5): metres each fingertip travels per episode under each code (which fingers a code
-    moves). ``positions`` are per-episode (T + 1, 15) achieved goals, ``codes`` (T,) each."""
-    total = np.zeros((n_codes, 5))
-    episodes = np.zeros(n_codes)
-    for pos, cs in zip(positions, codes, strict=True):
-        steps = np.linalg.norm(np.diff(np.asarray(pos).reshape(-1, 5, 3), axis=0), axis=2)
-        cs = np.asarray(cs, dtype=np.int64)
-        np.add.at(total, cs, steps)
-        episodes[np.unique(cs)] += 1
-    return total / np.maximum(episodes, 1)[:, None]
-
-
 class HandReach(MultiGoalEnv[np.ndarray]):
     """HandReach-v3 with a finite goal list; success (distance < 1 cm) ends the episode."""
 

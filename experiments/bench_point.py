@@ -21,8 +21,9 @@ from stable_baselines3.common.buffers import DictReplayBuffer
 from stable_baselines3.common.monitor import Monitor
 from stable_baselines3.common.vec_env import DummyVecEnv
 
-from agents.neural import CodeConditionedEnv, Hierarchy, IntrinsicReplayBuffer
+from agents.neural import Hierarchy
 from agents.params import NeuralParams
+from agents.sb3 import CodeConditionedEnv, IntrinsicReplayBuffer
 from envs.point import PointMaze
 
 

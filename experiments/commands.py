@@ -7,6 +7,7 @@ from pathlib import Path
 
 from experiments.artifacts import write_artifacts
 from experiments.config import add_config_args, build_config
+from experiments.rundir import format_summary
 from experiments.settings import (
     AdaptConfig,
     GeneralizeConfig,
@@ -17,28 +18,6 @@ from experiments.settings import (
 )
 from experiments.worlds import check_maze_goals
 
-
-def cmd_train_grid(args: argparse.Namespace) -> None:
-    if args.resume:
-        from experiments import train_grid
-
-        run_dir = Path(args.resume)
-        training = train_grid.resume(run_dir)
-    else:
-        config = build_config(GridConfig, config_path(args.config), args)
-        config.resolve_maze()  # maze and goal errors before the trainer's imports
-        from experiments import train_grid
-
-        run_dir = Path(args.out or f"runs/grid-{Path(config.maze).stem}-s{config.seed}")
-        training = train_grid.start(config, run_dir)
-    try:
-        summary = train_grid.run(training, run_dir, progress=not args.no_progress)
-        write_artifacts(training, summary, run_dir)
-    except KeyboardInterrupt:
-        raise SystemExit(f"interrupted; resume with: ihrl train grid --resume {run_dir}") from None
-    print(train_grid.format_summary(summary, run_dir))
-
-
 NEURAL_WORLDS = {  # sub-command -> (world, default shipped config)
     "grid-neural": ("grid", "grid_neural_open_4goals"),
     "point-maze": ("point-maze", "point_maze_4goals"),
@@ -47,29 +26,47 @@ NEURAL_WORLDS = {  # sub-command -> (world, default shipped config)
 }
 
 
-def cmd_train_neural(args: argparse.Namespace) -> None:
+def cmd_train(args: argparse.Namespace) -> None:
+    """``ihrl train WORLD``: a fresh run (config validated before any heavy import) or
+    ``--resume``; the trainer module is imported only then."""
+    grid = args.target == "grid"
     if args.resume:
-        from experiments import train_neural
-
+        trainer = import_trainer(grid)
         run_dir = Path(args.resume)
-        training = train_neural.resume(run_dir)
+        training = trainer.resume(run_dir)
     else:
-        world, default = NEURAL_WORLDS[args.target]
-        path = config_path(args.config or default)
-        config = build_config(NeuralConfig, path, args, fixed={"world": world})
-        check_maze_goals(config.world_settings())  # before torch, SB3 and MuJoCo load
-        from experiments import train_neural
-
-        run_dir = Path(args.out or f"runs/{args.target}-{config.method}-s{config.seed}")
-        training = train_neural.start(config, run_dir)
+        if grid:
+            config = build_config(GridConfig, config_path(args.config), args)
+            config.resolve_maze()  # maze and goal errors before the trainer's imports
+            default_out = f"runs/grid-{Path(config.maze).stem}-s{config.seed}"
+        else:
+            world, default = NEURAL_WORLDS[args.target]
+            path = config_path(args.config or default)
+            config = build_config(NeuralConfig, path, args, fixed={"world": world})
+            check_maze_goals(config.world_settings())  # before torch, SB3 and MuJoCo load
+            default_out = f"runs/{args.target}-{config.method}-s{config.seed}"
+        trainer = import_trainer(grid)
+        run_dir = Path(args.out or default_out)
+        training = trainer.start(config, run_dir)
     try:
-        summary = train_neural.run(training, run_dir, progress=not args.no_progress)
+        summary = trainer.run(training, run_dir, progress=not args.no_progress)
         write_artifacts(training, summary, run_dir)
     except KeyboardInterrupt:
         raise SystemExit(
             f"interrupted; resume with: ihrl train {args.target} --resume {run_dir}"
         ) from None
-    print(train_neural.format_summary(summary, run_dir))
+    print(format_summary(summary, run_dir))
+
+
+def import_trainer(grid: bool):
+    """The trainer module, imported on demand (torch and SB3 load with it)."""
+    if grid:
+        from experiments import train_grid
+
+        return train_grid
+    from experiments import train_neural
+
+    return train_neural
 
 
 def cmd_generalize_neural(args: argparse.Namespace) -> None:
@@ -163,7 +160,7 @@ def add_commands(sub: argparse._SubParsersAction) -> None:
         grid, "shipped config name or TOML file", "run directory (default: runs/grid-MAZE-sSEED)"
     )
     add_config_args(grid, GridConfig)
-    grid.set_defaults(func=cmd_train_grid)
+    grid.set_defaults(func=cmd_train)
 
     for name, (world, default) in NEURAL_WORLDS.items():
         neural = command_parser(worlds, name, f"neural hierarchy (SB3 worker) on the {world} world")
@@ -173,8 +170,12 @@ def add_commands(sub: argparse._SubParsersAction) -> None:
             f"run directory (default: runs/{name}-METHOD-sSEED)",
         )
         add_config_args(neural, NeuralConfig, skip=("world",))
-        neural.set_defaults(func=cmd_train_neural)
+        neural.set_defaults(func=cmd_train)
+    add_generalize_commands(sub)
+    add_study_commands(sub)
 
+
+def add_generalize_commands(sub: argparse._SubParsersAction) -> None:
     gen = sub.add_parser("generalize", help="adapt a trained run to unseen goals, all methods")
     gen_worlds = gen.add_subparsers(dest="world", required=True, metavar="WORLD")
     ggrid = command_parser(gen_worlds, "grid", "the generalisation protocol on a grid maze")
@@ -195,6 +196,8 @@ def add_commands(sub: argparse._SubParsersAction) -> None:
         add_config_args(gneural, AdaptConfig)
         gneural.set_defaults(func=cmd_generalize_neural)
 
+
+def add_study_commands(sub: argparse._SubParsersAction) -> None:
     sw = command_parser(sub, "sweep", "a neural config over seeds and methods, with adaptation")
     sw.add_argument("config", help="shipped config name or TOML file")
     sw.add_argument("--seeds", type=int, default=3, help="seeds per method (0, 1, ...)")

@@ -10,6 +10,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from agents.episode import Episode
+
 
 @dataclass
 class RecordedEpisode:
@@ -25,7 +27,7 @@ class RecordedEpisode:
     fingertips: np.ndarray | None = None  # (T + 1, 5, 3) on the hand
 
 
-def tabular_recorded(training, records: list) -> list[RecordedEpisode]:
+def tabular_recorded(training, records: list[Episode]) -> list[RecordedEpisode]:
     """Tabular greedy episodes (state ids) as recorded episodes in (col, row) coordinates."""
     from agents.metrics import snippets_of
     from agents.tabular import visited_states
@@ -52,28 +54,28 @@ def tabular_recorded(training, records: list) -> list[RecordedEpisode]:
     return episodes
 
 
-def neural_recorded(training, greedy: list[dict]) -> list[RecordedEpisode]:
+def neural_recorded(training, greedy: list[Episode]) -> list[RecordedEpisode]:
     """Neural-run greedy episodes as recorded episodes in the world's picture coordinates."""
     world = training.eval_env.unwrapped
     episodes = []
     for ep in greedy:
-        codes = np.asarray(ep["codes"], dtype=np.int64)
+        codes = np.asarray(ep.codes, dtype=np.int64)
         log_q = None
-        if training.hierarchical and len(ep["snippets"]):
-            log_q = training.hierarchy.posterior.log_probs(np.stack(ep["snippets"]))
+        if training.hierarchical and len(ep.snippets):
+            log_q = training.hierarchy.posterior.log_probs(np.stack(ep.snippets))
         reward = np.zeros(len(codes))
-        reward[-1] = float(ep["success"])
+        reward[-1] = float(ep.success)
         hand = training.config.world == "hand"
         episodes.append(
             RecordedEpisode(
-                points=world.plot_xy(np.asarray(ep["positions"])),
+                points=world.plot_xy(np.asarray(ep.positions)),
                 codes=codes,
                 log_q=log_q,
                 env_reward=reward,
-                goal=world.goal_point(ep["goal"]),
-                goal_label=world.goal_name(ep["goal"]),
-                success=ep["success"],
-                fingertips=np.asarray(ep["positions"]).reshape(-1, 5, 3) if hand else None,
+                goal=world.goal_point(ep.goal),
+                goal_label=world.goal_name(ep.goal),
+                success=ep.success,
+                fingertips=np.asarray(ep.positions).reshape(-1, 5, 3) if hand else None,
             )
         )
     return episodes

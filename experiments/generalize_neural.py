@@ -14,7 +14,7 @@ import numpy as np
 
 from experiments.rundir import prepare_out_dir, write_json
 from experiments.settings import AdaptConfig
-from experiments.train_neural import HierarchyCallback, load_run
+from experiments.train_neural import load_run
 
 
 def adapt(training, goals: list, config: AdaptConfig) -> list[tuple[int, float]]:
@@ -24,7 +24,7 @@ def adapt(training, goals: list, config: AdaptConfig) -> list[tuple[int, float]]
     training.hierarchy.master_eps = config.adapt_master_eps
 
     def success() -> float:
-        return float(np.mean([ep["success"] for ep in training.greedy(goals)]))
+        return float(np.mean([ep.success for ep in training.greedy(goals)]))
 
     curve = [(0, success())]
     start = training.env_steps
@@ -33,7 +33,7 @@ def adapt(training, goals: list, config: AdaptConfig) -> list[tuple[int, float]]
         curve.append((t - start, success()))
         return True
 
-    callback = HierarchyCallback(training, config.adapt_eval_every, on_eval, decay_master=False)
+    callback = training.callback(config.adapt_eval_every, on_eval, decay_master=False)
     training.model.learn(config.adapt_steps, callback=callback, reset_num_timesteps=False)
     return curve
 
@@ -58,7 +58,7 @@ def transfer(run_dir: Path, config: AdaptConfig, out: Path | None = None) -> dic
     training goals, and the steps until it is back at its own final success rate."""
     run_dir = Path(run_dir)
     before = load_run(run_dir)
-    reference = float(np.mean([ep["success"] for ep in before.greedy()]))
+    reference = float(np.mean([ep.success for ep in before.greedy()]))
     physics = {
         "mass_scale": config.mass_scale,
         "damping_scale": config.damping_scale,

@@ -10,6 +10,7 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt
 import numpy as np
 
+from agents.episode import Episode
 from envs.maze import MazeSpec
 
 
@@ -129,10 +130,10 @@ def training_figures(training, summary: dict, fig_dir: Path) -> None:
     plt.close(fig)
 
 
-def world_paths(world, episodes: list[dict]) -> tuple[list, tuple | None]:
+def world_paths(world, episodes: list[Episode]) -> tuple[list, tuple | None]:
     """Neural-run episodes as plot paths in the world's picture coordinates."""
     paths = [
-        (world.plot_xy(np.asarray(ep["positions"])), ep["codes"], world.goal_point(ep["goal"]))
+        (world.plot_xy(np.asarray(ep.positions)), ep.codes, world.goal_point(ep.goal))
         for ep in episodes
     ]
     spec = getattr(world, "spec_maze", None)
@@ -191,7 +192,7 @@ def hand_frames(training, fig_dir: Path, frames: int = 5) -> None:
     """A strip of rendered frames per code: the hand driven by that code to a training goal."""
     from dataclasses import replace
 
-    from agents.neural import CodeConditionedEnv
+    from agents.sb3 import CodeConditionedEnv
     from experiments.worlds import make_world
 
     try:
@@ -225,8 +226,14 @@ METHOD_COLOURS = {
 def generalization_figures(spec: MazeSpec, result: dict, fig_dir: Path) -> None:
     """The paper's figure 6 panels with every method overlaid, and per-cell heatmaps."""
     fig_dir.mkdir(parents=True, exist_ok=True)
-    methods = list(result["methods"])
     budget = next(iter(result["methods"].values()))["budget"]
+    figure6(result, budget, fig_dir / "figure6_generalization.png")
+    solve_heatmaps(spec, result, budget, fig_dir / "episodes_to_solve_heatmaps.png")
+
+
+def figure6(result: dict, budget: int, path: Path) -> None:
+    """Episodes to solve per unseen goal, final success, win-rate and path-length curves."""
+    methods = list(result["methods"])
     fig, axes = plt.subplots(1, 4, figsize=(17, 3.4))
     for m in methods:
         rows = [g for g in result["per_goal"] if g["method"] == m]
@@ -271,9 +278,13 @@ def generalization_figures(spec: MazeSpec, result: dict, fig_dir: Path) -> None:
         ax.legend(fontsize=7)
         ax.title.set_fontsize(9)
     fig.tight_layout()
-    fig.savefig(fig_dir / "figure6_generalization.png", dpi=110)
+    fig.savefig(path, dpi=110)
     plt.close(fig)
 
+
+def solve_heatmaps(spec: MazeSpec, result: dict, budget: int, path: Path) -> None:
+    """Per method, the maze with each unseen goal's cell coloured by episodes to solve."""
+    methods = list(result["methods"])
     fig, axes = plt.subplots(1, len(methods), figsize=(4 * len(methods), 3.8), squeeze=False)
     for ax, m in zip(axes[0], methods, strict=True):
         grid = np.full(spec.shape, np.nan)
@@ -291,5 +302,5 @@ def generalization_figures(spec: MazeSpec, result: dict, fig_dir: Path) -> None:
         ax.set_xticks([])
         ax.set_yticks([])
     fig.colorbar(im, ax=axes[0].tolist(), fraction=0.03)
-    fig.savefig(fig_dir / "episodes_to_solve_heatmaps.png", dpi=110)
+    fig.savefig(path, dpi=110)
     plt.close(fig)

@@ -63,9 +63,9 @@ def picture_of(training) -> WorldPicture:
 def grid_episodes(run_dir: Path, n: int, seed: int) -> tuple[WorldPicture, list, int]:
     """Tabular run: the training goals in turn, from the start, then from random cells."""
     from agents.tabular import greedy_episodes
-    from experiments.train_grid import load_grid_run
+    from experiments.train_grid import load_run
 
-    training = load_grid_run(run_dir)
+    training = load_run(run_dir)
     spec, config = training.spec, training.config
     rng = np.random.default_rng(seed)
     goal_ids = training.train_goal_ids

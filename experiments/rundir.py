@@ -117,8 +117,21 @@ def rewrite_metrics(run_dir: Path, history: list[dict]) -> None:
         append_jsonl(run_dir / "metrics.jsonl", row)
 
 
-def format_summary(summary: dict, keys: tuple[str, ...], run_dir: Path) -> str:
-    lines = [f"{k:<30}{summary[k]}" for k in keys]
+SUMMARY_KEYS = (  # what a finished run prints, where its summary has it
+    "train_win_rate",
+    "median_path_ratio",
+    "median_steps_to_goal",
+    "single_code_share",
+    "posterior_accuracy",
+    "mutual_information_nats",
+    "mutual_information_max_nats",
+    "env_steps",
+    "wall_clock_s",
+)
+
+
+def format_summary(summary: dict, run_dir: Path) -> str:
+    lines = [f"{k:<30}{summary[k]}" for k in SUMMARY_KEYS if k in summary]
     return "\n".join([*lines, f"run directory: {run_dir}"])
 
 

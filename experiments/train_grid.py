@@ -13,6 +13,7 @@ import numpy as np
 import torch
 from tqdm import tqdm
 
+from agents.episode import TERMS
 from agents.metrics import contingency, interpretability, performance
 from agents.posterior import PosteriorTrainer, SnippetPosterior
 from agents.tabular import HierarchyRunner, TabularHierarchy, greedy_episodes
@@ -132,8 +133,10 @@ class GridTraining:
         """Fresh greedy episodes and their performance and interpretability measures."""
         episodes = self.greedy()
         start = self.spec.index(self.spec.starts[0])
+        for ep in episodes:
+            ep.optimal_length = int(self.spec.distances[start, ep.goal])
         return episodes, {
-            **performance(episodes, self.spec.distances, start),
+            **performance(episodes),
             **interpretability(episodes, self.posterior, self.config.codes),
         }
 
@@ -146,7 +149,7 @@ class GridTraining:
             from experiments.episodes import tabular_recorded
 
             self.snapshots.append((env_steps, [vars(e) for e in tabular_recorded(self, episodes)]))
-        for term in ("env", "posterior", "planner"):
+        for term in TERMS:
             values = [r[term] for r in self._window_returns]
             row[f"train_return_{term}"] = float(np.mean(values)) if values else 0.0
         row["train_episodes"] = len(self._window_returns)
@@ -154,34 +157,37 @@ class GridTraining:
         return row
 
     def summary(self) -> dict:
-        """Final tables: the numbers ``metrics.json`` reports."""
-        episodes, measures = self.measure()
-        start = self.spec.index(self.spec.starts[0])
-        table = contingency(episodes, self.train_goal_ids.tolist(), self.config.codes)
-        return {
-            "maze": self.spec.name,
-            "train_goals": [list(g) for g in self.spec.goals],
-            "codes": self.config.codes,
-            "train_win_rate": measures["win_rate"],
-            "median_path_ratio": measures["median_path_ratio"],
-            "single_code_share": measures["single_code_share"],
-            "posterior_accuracy": measures["posterior_accuracy"],
-            "mutual_information_nats": measures["mutual_information_nats"],
-            "mutual_information_max_nats": float(np.log(self.config.codes)),
-            "code_goal_contingency": table.tolist(),
-            "per_goal": [
-                {
-                    "goal": list(self.spec.free_cells[ep.goal]),
-                    "success": ep.success,
-                    "path_length": ep.length,
-                    "optimal_length": int(self.spec.distances[start, ep.goal]),
-                    "codes": sorted(set(ep.codes)),
-                }
-                for ep in episodes
-            ],
-            "env_steps": self.iteration * self.config.n_envs,
-            "wall_clock_s": self.wall_clock_s,
-        }
+        return grid_summary(self)
+
+
+def grid_summary(training: GridTraining) -> dict:
+    """Final tables: the numbers ``metrics.json`` reports."""
+    episodes, measures = training.measure()
+    table = contingency(episodes, list(range(len(episodes))), training.config.codes)
+    return {
+        "maze": training.spec.name,
+        "train_goals": [list(g) for g in training.spec.goals],
+        "codes": training.config.codes,
+        "train_win_rate": measures["win_rate"],
+        "median_path_ratio": measures["median_path_ratio"],
+        "single_code_share": measures["single_code_share"],
+        "posterior_accuracy": measures["posterior_accuracy"],
+        "mutual_information_nats": measures["mutual_information_nats"],
+        "mutual_information_max_nats": float(np.log(training.config.codes)),
+        "code_goal_contingency": table.tolist(),
+        "per_goal": [
+            {
+                "goal": list(training.spec.free_cells[ep.goal]),
+                "success": ep.success,
+                "path_length": ep.length,
+                "optimal_length": ep.optimal_length,
+                "codes": sorted(set(ep.codes)),
+            }
+            for ep in episodes
+        ],
+        "env_steps": training.iteration * training.config.n_envs,
+        "wall_clock_s": training.wall_clock_s,
+    }
 
 
 def run(
@@ -220,21 +226,6 @@ def run(
     return rundir.write_summary(training, run_dir)
 
 
-SUMMARY_KEYS = (
-    "train_win_rate",
-    "median_path_ratio",
-    "single_code_share",
-    "posterior_accuracy",
-    "mutual_information_nats",
-    "mutual_information_max_nats",
-    "wall_clock_s",
-)
-
-
-def format_summary(summary: dict, run_dir: Path) -> str:
-    return rundir.format_summary(summary, SUMMARY_KEYS, run_dir)
-
-
 def start(config: GridConfig, out: Path) -> GridTraining:
     """Validate everything first, then create the run directory (nothing half-written)."""
     training = GridTraining(config)
@@ -242,7 +233,7 @@ def start(config: GridConfig, out: Path) -> GridTraining:
     return training
 
 
-def load_grid_run(run_dir: Path) -> GridTraining:
+def load_run(run_dir: Path) -> GridTraining:
     """Rebuild the run from its ``config.json``, then load its newest checkpoint (data only)."""
     config = from_dict(GridConfig, read_config(run_dir, KIND))
     state, _ = checkpoint.load(run_dir, KIND)
@@ -253,7 +244,7 @@ def load_grid_run(run_dir: Path) -> GridTraining:
 
 def resume_finished(run_dir: Path) -> GridTraining:
     """A finished run's trained state (for evaluation, generalisation, recording)."""
-    training = load_grid_run(run_dir)
+    training = load_run(run_dir)
     if training.iteration < training.config.steps:
         raise ConfigError(
             f"run {str(run_dir)!r} stopped at step {training.iteration} of "
@@ -264,6 +255,6 @@ def resume_finished(run_dir: Path) -> GridTraining:
 
 def resume(run_dir: Path) -> GridTraining:
     """Load the last checkpoint; metrics rows logged after it are dropped (they are redone)."""
-    training = load_grid_run(run_dir)
+    training = load_run(run_dir)
     rewrite_metrics(run_dir, training.history)
     return training

@@ -17,6 +17,7 @@ LAYERS = [
         "experiments.checkpoint",
         "experiments.rundir",
         "experiments.episodes",
+        "experiments.evaluate_neural",
     ],
     ["experiments.train_grid", "experiments.train_neural"],
     [

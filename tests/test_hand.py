@@ -10,7 +10,8 @@ import pytest
 from gymnasium.utils.env_checker import check_env
 
 import envs  # noqa: F401  (registers the ihrl ids)
-from envs.hand import HandReach, fingertip_motion
+from agents.metrics import fingertip_motion
+from envs.hand import HandReach
 from envs.maze import MazeError
 from experiments.cli import main
 

@@ -8,14 +8,9 @@ import torch
 from gymnasium.utils.env_checker import check_env
 from stable_baselines3.common.vec_env import DummyVecEnv
 
-from agents.neural import (
-    CodeConditionedEnv,
-    FeaturePosterior,
-    Hierarchy,
-    IntrinsicReplayBuffer,
-    NeuralParams,
-)
+from agents.neural import FeaturePosterior, Hierarchy, NeuralParams
 from agents.rewards import posterior_reward
+from agents.sb3 import CodeConditionedEnv, IntrinsicReplayBuffer
 from envs.grid import GridMaze
 from envs.point import PointArena
 

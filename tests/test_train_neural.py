@@ -100,7 +100,7 @@ def test_save_then_load_gives_identical_actions_and_codes(tmp_path):
         training.hierarchy.posterior.log_probs(snippets),
         loaded.hierarchy.posterior.log_probs(snippets),
     )
-    assert [ep["codes"] for ep in training.greedy()] == [ep["codes"] for ep in loaded.greedy()]
+    assert [ep.codes for ep in training.greedy()] == [ep.codes for ep in loaded.greedy()]
 
 
 @pytest.mark.parametrize(

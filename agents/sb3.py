@@ -1,0 +1,271 @@
+"""The hierarchy's seams into Stable-Baselines3, all in one place; SB3 itself stays unmodified.
+
+* :class:`CodeConditionedEnv`, a wrapper that lets the master pick the code (at reset, and every
+  m steps in re-select mode), keeps the snippet window and hands both to the buffer in ``info``;
+* :class:`IntrinsicReplayBuffer`, which stores the env + planner reward apart from the snippet
+  and adds the posterior reward **at sample time**, so it stays fresh as the posterior learns;
+* :class:`HierarchyCallback`, the update schedule: the posterior every few steps, the master at
+  a slower timescale, an evaluation hook;
+* checkpoint helpers that read and write the buffer and the worker as data.
+"""
+
+from __future__ import annotations
+
+import zipfile
+from collections.abc import Callable
+from pathlib import Path
+
+import gymnasium as gym
+import numpy as np
+import torch
+from gymnasium import spaces
+from stable_baselines3.common.base_class import BaseAlgorithm
+from stable_baselines3.common.buffers import DictReplayBuffer
+from stable_baselines3.common.callbacks import BaseCallback
+from stable_baselines3.common.save_util import load_from_zip_file, recursive_setattr
+
+from agents.episode import Episode, Segment
+from agents.neural import Hierarchy, master_input
+
+
+class CodeConditionedEnv(gym.Wrapper):
+    """The worker's view of a multi-goal world: its observation plus the master's code.
+
+    ``info`` carries what the buffer needs to recompute the intrinsic reward later: the snippet
+    ending at this step and the code that acted. The returned reward is env + lambda * planner;
+    the posterior term is added by :class:`IntrinsicReplayBuffer` when the step is sampled.
+    """
+
+    def __init__(self, env: gym.Env, hierarchy: Hierarchy, explore: bool = True) -> None:
+        super().__init__(env)
+        self.hierarchy, self.explore = hierarchy, explore
+        p = hierarchy.params
+        inner = env.observation_space
+        keys = {"observation": inner["observation"], "code": spaces.Discrete(p.codes)}
+        if p.worker_goal:
+            keys["desired_goal"] = inner["desired_goal"]
+        self.observation_space = spaces.Dict(keys)
+        self.finished: list[Episode] = []
+        self._obs: dict = {}
+        self._goal_dim = int(np.prod(inner["achieved_goal"].shape))
+        self._discrete = isinstance(env.action_space, spaces.Discrete)
+
+    def _worker_obs(self, obs: dict) -> dict:
+        out = {"observation": obs["observation"], "code": self._code}
+        if self.hierarchy.params.worker_goal:
+            out["desired_goal"] = obs["desired_goal"]
+        return out
+
+    def reset(self, *, seed: int | None = None, options: dict | None = None):
+        obs, info = self.env.reset(seed=seed, options=options)
+        h = self.hierarchy
+        self._window = np.zeros((h.params.window, h.token_size), dtype=np.float32)
+        self._obs, self._t = obs, 0
+        forced = (options or {}).get("code")
+        if forced is None:
+            self._code = h.choose_code(obs, self.explore, self.np_random)
+        else:
+            self._code = int(forced)
+        self._prev_code = self._code
+        self._seg = Segment(master_input(obs), self._code)
+        goal = np.asarray(obs["desired_goal"]).copy()
+        self._episode = Episode(goal, False, 0, returns={"env": 0.0, "planner": 0.0})
+        if not self.explore:  # evaluation episodes keep the path, for figures and recordings
+            self._episode.positions.append(np.asarray(obs["achieved_goal"]).copy())
+        return self._worker_obs(obs), info
+
+    def _close_segment(self, obs: dict, terminal: bool) -> None:
+        seg = self._seg
+        closed = (seg.start, seg.code, seg.ret, seg.steps, master_input(obs), float(terminal))
+        self.hierarchy.segments.append(closed)
+
+    def _next_window(self, action) -> np.ndarray:
+        """A new (L, D) window: the old one shifted by a step, then (achieved goal, action, 1)."""
+        window = np.empty_like(self._window)
+        window[:-1] = self._window[1:]
+        token, g = window[-1], self._goal_dim
+        token[:g] = np.ravel(self._obs["achieved_goal"])
+        if self._discrete:
+            token[g:-1] = 0.0
+            token[g + int(action)] = 1.0
+        else:
+            token[g:-1] = np.ravel(action)
+        token[-1] = 1.0
+        return window
+
+    def step(self, action):
+        h, p = self.hierarchy, self.hierarchy.params
+        self._window = snippet = self._next_window(action)  # never mutated afterwards
+        obs, env_reward, terminated, truncated, info = self.env.step(action)
+        planner = -1.0 if self._code != self._prev_code else 0.0
+        reward = float(env_reward) + p.lam * planner
+        info.update(snippet=snippet, code=self._code, env_reward=env_reward)
+        self._seg.add(reward, p.master_gamma)
+        ep = self._episode
+        ep.returns["env"] += float(env_reward)
+        ep.returns["planner"] += planner
+        ep.snippets.append(snippet)
+        ep.codes.append(self._code)
+        if not self.explore:
+            ep.positions.append(np.asarray(obs["achieved_goal"]).copy())
+        self._obs, self._t, self._prev_code = obs, self._t + 1, self._code
+        if terminated or truncated:
+            if self.explore:
+                self._close_segment(obs, terminated)
+            ep.success, ep.length = bool(info.get("is_success", terminated)), self._t
+            self.finished.append(ep)
+        elif p.code_mode == "reselect" and self._t % p.reselect_every == 0:
+            if self.explore:
+                self._close_segment(obs, False)
+            self._code = h.choose_code(obs, self.explore, self.np_random)
+            self._seg = Segment(master_input(obs), self._code)
+        return self._worker_obs(obs), reward, terminated, truncated, info
+
+    def take_episodes(self) -> list[Episode]:
+        done, self.finished = self.finished, []
+        return done
+
+
+def code_wrapper(env: gym.Env) -> CodeConditionedEnv:
+    """The :class:`CodeConditionedEnv` inside ``env``'s wrappers (a Monitor, say)."""
+    while not isinstance(env, CodeConditionedEnv):
+        env = env.env
+    return env
+
+
+class IntrinsicReplayBuffer(DictReplayBuffer):
+    """A DictReplayBuffer whose sampled rewards add beta * posterior reward, computed then.
+
+    The stored reward slot holds each transition's flat id (exact in float32 below 2**24), so
+    after SB3's own ``_get_samples`` picks rows and envs, the id finds the snippet, code and
+    env + planner reward of exactly those transitions.
+    """
+
+    def __init__(self, *args, snippet_shape: tuple[int, int], **kwargs) -> None:
+        super().__init__(*args, **kwargs)
+        if self.buffer_size * self.n_envs >= 2**24:
+            raise ValueError("IntrinsicReplayBuffer holds at most 2**24 transitions")
+        shape = (self.buffer_size, self.n_envs)
+        self.snippets = np.zeros((*shape, *snippet_shape), dtype=np.float32)
+        self.codes = np.zeros(shape, dtype=np.int64)
+        self.base_rewards = np.zeros(shape, dtype=np.float32)
+        self.hierarchy: Hierarchy | None = None
+
+    def add(self, obs, next_obs, action, reward, done, infos) -> None:
+        pos = self.pos
+        for e, info in enumerate(infos):
+            self.snippets[pos, e] = info["snippet"]
+            self.codes[pos, e] = info["code"]
+        self.base_rewards[pos] = reward
+        ids = (pos * self.n_envs + np.arange(self.n_envs)).astype(np.float32)
+        super().add(obs, next_obs, action, ids, done, infos)
+
+    def _get_samples(self, batch_inds, env=None):
+        samples = super()._get_samples(batch_inds, env)
+        ids = samples.rewards.view(-1).cpu().numpy().astype(np.int64)
+        pos, e = np.divmod(ids, self.n_envs)
+        reward = self.base_rewards[pos, e].astype(np.float64)
+        h = self.hierarchy
+        if h is not None and h.params.beta != 0.0:
+            reward = reward + h.params.beta * h.intrinsic_reward(
+                self.snippets[pos, e], self.codes[pos, e]
+            )
+        rewards = torch.as_tensor(reward, dtype=torch.float32, device=self.device).view(-1, 1)
+        return samples._replace(rewards=rewards)
+
+    def recent(self, n: int, batch: int, rng: np.random.Generator):
+        """A random batch of (snippet, code) among the newest ``n`` transitions."""
+        filled = self.buffer_size if self.full else self.pos
+        back = rng.integers(min(n, filled), size=batch)
+        pos = (self.pos - 1 - back) % self.buffer_size
+        e = rng.integers(self.n_envs, size=batch)
+        return self.snippets[pos, e], self.codes[pos, e]
+
+
+class HierarchyCallback(BaseCallback):
+    """The hierarchy's update schedule inside SB3's ``learn``: the posterior every
+    ``posterior_every`` steps, the master every ``master_update_every`` steps, ``on_collect()``
+    every 1000 steps and ``on_eval(steps)`` every ``eval_every`` (False stops training).
+    ``decay_master`` decays the master's exploration over ``total_steps``; without a
+    hierarchy (the flat baseline) only the hooks run."""
+
+    def __init__(
+        self,
+        hierarchy: Hierarchy | None,
+        total_steps: int,
+        eval_every: int,
+        on_eval: Callable[[int], bool],
+        on_collect: Callable[[], None],
+        decay_master: bool = True,
+    ) -> None:
+        super().__init__()
+        self.hierarchy, self.total_steps, self.eval_every = hierarchy, total_steps, eval_every
+        self.on_eval, self.on_collect, self.decay_master = on_eval, on_collect, decay_master
+
+    def _on_step(self) -> bool:
+        t, h = self.num_timesteps, self.hierarchy
+        if h is not None:
+            p = h.params
+            if self.decay_master:
+                h.set_progress(t / self.total_steps)
+            buffer = self.model.replay_buffer
+            if t % p.posterior_every == 0 and buffer.size() >= p.posterior_batch:
+                h.posterior_step(*buffer.recent(p.posterior_recent, p.posterior_batch, h.rng))
+            if t % p.master_update_every == 0:
+                h.master_update()
+        if t % 1000 == 0:
+            self.on_collect()
+        if t % self.eval_every == 0:
+            return self.on_eval(t)
+        return True
+
+
+def buffer_state(buffer) -> dict:
+    """A replay buffer's arrays (only the filled rows) and counters, as data."""
+    filled = buffer.buffer_size if buffer.full else buffer.pos
+
+    def rows(value):
+        if isinstance(value, dict):
+            return {k: rows(v) for k, v in value.items()}
+        return value[:filled] if value.shape[:1] == (buffer.buffer_size,) else value
+
+    arrays = {
+        k: rows(v)
+        for k, v in vars(buffer).items()
+        if (isinstance(v, np.ndarray) and v.dtype != object)
+        or (isinstance(v, dict) and all(isinstance(x, np.ndarray) for x in v.values()))
+    }
+    counters = {k: v for k, v in vars(buffer).items() if type(v) in (int, bool)}
+    return {"arrays": arrays, "counters": counters}
+
+
+def load_buffer_state(buffer, state: dict) -> None:
+    def fill(target, value):
+        if isinstance(target, dict):
+            for k in target:
+                fill(target[k], value[k])
+        else:
+            target[: len(value)] = value
+
+    for k, value in state["arrays"].items():
+        fill(getattr(buffer, k), value)
+    vars(buffer).update(state["counters"])
+
+
+def model_scalars(model: BaseAlgorithm) -> dict:
+    """The SB3 model's plain counters and settings (step counts, schedules' progress)."""
+    return {k: v for k, v in vars(model).items() if type(v) in (int, float, bool)}
+
+
+def load_worker(model: BaseAlgorithm, path: Path, scalars: dict) -> None:
+    """Weights from SB3's own zip without running code from it: tensors only
+    (``load_data=False``, ``weights_only``) into a model built from the config.
+    Raises ValueError naming the file when it is damaged."""
+    try:
+        _, params, variables = load_from_zip_file(path, device="cpu", load_data=False)
+        model.set_parameters(params, exact_match=True, device="cpu")
+    except (OSError, ValueError, RuntimeError, KeyError, zipfile.BadZipFile) as exc:
+        raise ValueError(f"worker {str(path)!r} is damaged: {exc}") from None
+    for name, value in (variables or {}).items():
+        recursive_setattr(model, f"{name}.data", value.data)
+    vars(model).update(scalars)

@@ -1,0 +1,129 @@
+"""Greedy evaluation of a neural run: episodes per goal, their measures, the final summary.
+
+Shared by training (every ``eval_every``), generalisation and recording; the measures are the
+grid's (:mod:`agents.metrics`), so both hierarchies report the same quantities.
+"""
+
+from __future__ import annotations
+
+from typing import Any, Protocol
+
+import numpy as np
+from stable_baselines3.common.base_class import BaseAlgorithm
+
+from agents.episode import Episode
+from agents.metrics import contingency, fingertip_motion, information, performance
+from agents.neural import Hierarchy
+from envs.goal_env import MultiGoalEnv
+from experiments.settings import NeuralConfig
+from experiments.worlds import optimal_length, reset_options
+
+
+class NeuralRun(Protocol):
+    """What evaluation needs of a run (:class:`experiments.train_neural.NeuralTraining`)."""
+
+    config: NeuralConfig
+    hierarchy: Hierarchy
+    model: BaseAlgorithm
+    eval_env: Any
+    algo: str
+    hierarchical: bool
+    env_steps: int
+    wall_clock_s: float
+
+
+def greedy(run: NeuralRun, goals: list | None = None, code: int | None = None) -> list[Episode]:
+    """One deterministic episode per goal (default: the training goals), from the start;
+    ``code`` forces the worker's code instead of the master's choice."""
+    env = run.eval_env
+    world: MultiGoalEnv = env.unwrapped
+    episodes = []
+    for goal in world.train_goals if goals is None else goals:
+        options = reset_options(world, goal)
+        if code is not None:
+            options["code"] = code
+        obs, _ = env.reset(options=options)
+        positions = []  # the flat run's path (the hierarchy's wrapper keeps its own)
+        if not run.hierarchical:
+            positions.append(np.asarray(obs["achieved_goal"]).copy())
+        done, length, success = False, 0, False
+        while not done:
+            action, _ = run.model.predict(obs, deterministic=True)
+            obs, _, terminated, truncated, info = env.step(action)
+            length += 1
+            done, success = terminated or truncated, bool(info.get("is_success", terminated))
+            if not run.hierarchical:
+                positions.append(np.asarray(obs["achieved_goal"]).copy())
+        if run.hierarchical:
+            (ep,) = env.take_episodes()
+        else:
+            ep = Episode(goal, success, length, codes=[0] * length, positions=positions)
+        ep.goal, ep.success, ep.length = world.check_goal(goal), success, length
+        ep.optimal_length = optimal_length(world, ep.goal)
+        episodes.append(ep)
+    return episodes
+
+
+def measure(run: NeuralRun, episodes: list[Episode]) -> dict:
+    """Performance and, for the hierarchy, posterior accuracy and I(c; xi) of ``episodes``."""
+    row = performance(episodes)
+    if run.hierarchical:
+        snippets = np.concatenate([np.stack(ep.snippets) for ep in episodes])
+        codes = np.concatenate([np.asarray(ep.codes) for ep in episodes])
+        log_q = run.hierarchy.posterior.log_probs(snippets)
+        row.update(information(log_q, codes, run.config.codes))
+    else:
+        row.update(posterior_accuracy=None, mutual_information_nats=None)
+    return row
+
+
+def summary(run: NeuralRun) -> dict:
+    """Final tables: the numbers ``metrics.json`` reports."""
+    episodes = greedy(run)
+    m = measure(run, episodes)
+    world: MultiGoalEnv = run.eval_env.unwrapped
+    goals = [world.goal_name(g) for g in world.train_goals]
+    table = contingency(episodes, list(range(len(episodes))), run.config.codes)
+    return {
+        "world": run.config.world,
+        "method": run.config.method,
+        "algo": run.algo,
+        "train_goals": goals,
+        "codes": run.config.codes,
+        "train_win_rate": m["win_rate"],
+        "median_path_ratio": m["median_path_ratio"],
+        "median_steps_to_goal": m["median_steps_to_goal"],
+        "single_code_share": m["single_code_share"],
+        "posterior_accuracy": m["posterior_accuracy"],
+        "mutual_information_nats": m["mutual_information_nats"],
+        "mutual_information_max_nats": float(np.log(run.config.codes)),
+        "code_goal_contingency": table.tolist(),
+        "per_goal": [
+            {
+                "goal": goals[i],
+                "success": ep.success,
+                "steps": ep.length,
+                "optimal_length": ep.optimal_length,
+                "codes": sorted(set(ep.codes)),
+            }
+            for i, ep in enumerate(episodes)
+        ],
+        "env_steps": run.env_steps,
+        "wall_clock_s": run.wall_clock_s,
+        **fingertip_table(run),
+    }
+
+
+def fingertip_table(run: NeuralRun) -> dict:
+    """On the hand: how far each fingertip travels per episode when the worker is driven by
+    each code in turn (every training goal, code forced), so every code gets a row, not only
+    the ones the master picks. Empty elsewhere."""
+    if run.config.world != "hand" or not run.hierarchical:
+        return {}
+    from envs.hand import FINGERS
+
+    forced = [ep for c in range(run.config.codes) for ep in greedy(run, code=c)]
+    motion = fingertip_motion(
+        [ep.positions for ep in forced], [ep.codes for ep in forced], run.config.codes
+    )
+    return {"fingertips": list(FINGERS), "fingertip_motion_m_per_code": motion.tolist()}
