@@ -23,6 +23,8 @@ class Episode:
     length: int
     codes: list[int] = field(default_factory=list)
     returns: dict[str, float] = field(default_factory=dict)  # per term of TERMS
+    rewards: list[list[float]] = field(default_factory=list)  # per step, TERMS, as learned
+    rewards: list[list[float]] = field(default_factory=list)  # per step, TERMS, as learned
     states: list[int] = field(default_factory=list)
     actions: list[int] = field(default_factory=list)
     positions: list[np.ndarray] = field(default_factory=list)
@@ -34,12 +36,15 @@ class Episode:
 @dataclass
 class Segment:
     """A master decision still running: where it was taken, its code, the discounted return
-    and the steps so far. Fields are scalars (one env) or arrays (batched envs)."""
+    and the steps so far. Fields are scalars (one env) or arrays (batched envs). ``held`` is
+    the code that was being followed when the decision was taken (K: none, at an episode's
+    start), for a master whose state has no room for it (the neural master's input has)."""
 
     start: Any
     code: Any
     ret: Any = 0.0
     steps: Any = 0
+    held: Any = None
 
     def add(self, reward: Any, gamma: float) -> None:
         self.ret = self.ret + gamma**self.steps * reward

@@ -43,10 +43,8 @@ def information(log_q: np.ndarray, codes: np.ndarray, n_codes: int) -> dict[str,
     freq = np.bincount(codes, minlength=n_codes) / len(codes)
     entropy = float(-(freq[freq > 0] * np.log(freq[freq > 0])).sum())
     cross_entropy = float(-log_q[np.arange(len(codes)), codes].mean())
-    return {
-        "posterior_accuracy": accuracy,
-        "mutual_information_nats": max(0.0, entropy - cross_entropy),
-    }
+    # signed: below 0 the posterior is worse than the code marginal (H(c) - CE < 0)
+    return {"posterior_accuracy": accuracy, "mutual_information_nats": entropy - cross_entropy}
 
 
 def contingency(episodes: list[Episode], rows: list[int], n_codes: int) -> np.ndarray:

@@ -15,6 +15,7 @@ from gymnasium import spaces
 from torch import nn
 
 from agents.params import NeuralParams, PosteriorArch
+from agents.posterior import CodePosterior
 from agents.rewards import posterior_reward, smdp_target
 
 
@@ -28,14 +29,14 @@ def action_width(space: gym.Space) -> int:
     return int(space.n) if isinstance(space, spaces.Discrete) else int(np.prod(space.shape))
 
 
-class FeaturePosterior(nn.Module):
+class FeaturePosterior(CodePosterior):
     """q(c | xi) over a (B, L, D) window of snippet tokens: an MLP, a 1-D convolution or a GRU."""
 
     def __init__(self, token_size: int, window: int, n_codes: int, arch: str, hidden: int):
-        super().__init__()
+        super().__init__(n_codes)
         if arch not in PosteriorArch.__args__:
             raise ValueError(f"posterior_arch {arch!r} unknown; choose one of {PosteriorArch}")
-        self.arch, self.window, self.n_codes = arch, window, n_codes
+        self.arch, self.window = arch, window
         if arch == "mlp":
             self.body = nn.Sequential(
                 nn.Flatten(), nn.Linear(token_size * window, hidden), nn.ReLU()
@@ -84,9 +85,11 @@ class MasterNetwork(nn.Module):
         return self.net(x)
 
 
-def master_input(obs: dict) -> np.ndarray:
-    """The master sees the world's state and the goal."""
-    parts = [obs["observation"], obs["desired_goal"]]
+def master_input(obs: dict, held: int, n_codes: int) -> np.ndarray:
+    """The master sees the world's state, the goal and the code being followed (one-hot of
+    K + 1: the last means none, at an episode's start), so the planner's switch penalty is a
+    function of its input."""
+    parts = [obs["observation"], obs["desired_goal"], np.eye(n_codes + 1)[held]]
     return np.concatenate([np.asarray(p, dtype=np.float32).reshape(-1) for p in parts])
 
 
@@ -98,6 +101,7 @@ class Hierarchy:
         self.rng = np.random.default_rng(seed)
         obs_space = env.observation_space
         in_size = sum(int(np.prod(obs_space[k].shape)) for k in ("observation", "desired_goal"))
+        in_size += params.codes + 1
         self.token_size = snippet_token_size(env)
         self.action_space = env.action_space
         self.master = MasterNetwork(in_size, params.codes, params.master_hidden)
@@ -115,18 +119,19 @@ class Hierarchy:
 
     # ----------------------------------------------------------------- acting
     @torch.no_grad()
-    def choose_code(self, obs: dict, explore: bool, rng: np.random.Generator) -> int:
-        """Greedy code, or with prob. ``master_eps`` (when exploring) a random one from ``rng``
-        (the env's own seeded RNG, so an episode replays exactly from its reset seed)."""
+    def choose_code(self, x: np.ndarray, explore: bool, rng: np.random.Generator) -> int:
+        """Greedy code for master input ``x``, or with prob. ``master_eps`` (when exploring) a
+        random one from ``rng`` (the env's own seeded RNG, so an episode replays exactly from
+        its reset seed)."""
         if explore and rng.random() < self.master_eps:
             return int(rng.integers(self.params.codes))
-        q = self.master(torch.as_tensor(master_input(obs))[None])[0]
+        q = self.master(torch.as_tensor(x)[None])[0]
         return int(q.argmax())
 
     def intrinsic_reward(self, snippets: np.ndarray, codes: np.ndarray) -> np.ndarray:
-        """Posterior term log q(c|xi) - log p(c), batched, clipped as on the grid."""
+        """Posterior term log q(c|xi) - log p(c), batched, bounded as on the grid."""
         log_q = self.posterior.log_probs(snippets)[np.arange(len(codes)), codes]
-        return posterior_reward(log_q, self.params.codes)
+        return posterior_reward(log_q, self.posterior.log_marginal(codes), self.params.codes)
 
     # ----------------------------------------------------------------- learning
     def posterior_step(self, snippets: np.ndarray, codes: np.ndarray) -> float:
@@ -135,6 +140,7 @@ class Hierarchy:
         self.posterior_opt.zero_grad()
         loss.backward()
         self.posterior_opt.step()
+        self.posterior.observe_codes(codes)
         return loss.item()
 
     def master_update(self) -> float | None:

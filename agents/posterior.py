@@ -10,20 +10,34 @@ import numpy as np
 import torch
 from torch import nn
 
+from agents.rewards import updated_marginal
 
-class SnippetPosterior(nn.Module):
+
+class CodePosterior(nn.Module):
+    """q(c | xi) over K codes, with the running code marginal p(c) its reward is relative to."""
+
+    def __init__(self, n_codes: int) -> None:
+        super().__init__()
+        self.n_codes = n_codes
+        self.register_buffer("marginal", torch.full((n_codes,), 1.0 / n_codes, dtype=torch.float64))
+
+    def log_marginal(self, codes: np.ndarray) -> np.ndarray:
+        """log p(c) of each code under the running marginal."""
+        return np.log(self.marginal.numpy()[codes])
+
+    def observe_codes(self, codes: np.ndarray) -> None:
+        """Move the running marginal towards this training batch's code shares."""
+        self.marginal.copy_(torch.as_tensor(updated_marginal(self.marginal.numpy(), codes)))
+
+
+class SnippetPosterior(CodePosterior):
     """Embed each (state, action) token, concatenate the window, MLP -> K logits."""
 
     def __init__(
         self, n_states: int, n_actions: int, window: int, n_codes: int, hidden: int = 64
     ) -> None:
-        super().__init__()
-        self.n_states, self.n_actions, self.window, self.n_codes = (
-            n_states,
-            n_actions,
-            window,
-            n_codes,
-        )
+        super().__init__(n_codes)
+        self.n_states, self.n_actions, self.window = n_states, n_actions, window
         self.pad = n_states * n_actions  # token id of "before the episode started"
         self.embed = nn.Embedding(self.pad + 1, hidden)
         self.head = nn.Sequential(nn.ReLU(), nn.Linear(hidden * window, hidden), nn.ReLU())
@@ -93,4 +107,5 @@ class PosteriorTrainer:
         self.optimizer.zero_grad()
         loss.backward()
         self.optimizer.step()
+        self.posterior.observe_codes(self.codes[idx])
         return loss.item()

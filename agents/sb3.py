@@ -62,22 +62,27 @@ class CodeConditionedEnv(gym.Wrapper):
         self._window = np.zeros((h.params.window, h.token_size), dtype=np.float32)
         self._obs, self._t = obs, 0
         forced = (options or {}).get("code")
+        x = master_input(obs, h.params.codes, h.params.codes)  # following no code yet
         if forced is None:
-            self._code = h.choose_code(obs, self.explore, self.np_random)
+            self._code = h.choose_code(x, self.explore, self.np_random)
         else:
             self._code = int(forced)
         self._prev_code = self._code
-        self._seg = Segment(master_input(obs), self._code)
+        self._seg = Segment(x, self._code)
         goal = np.asarray(obs["desired_goal"]).copy()
         self._episode = Episode(goal, False, 0, returns={"env": 0.0, "planner": 0.0})
         if not self.explore:  # evaluation episodes keep the path, for figures and recordings
             self._episode.positions.append(np.asarray(obs["achieved_goal"]).copy())
         return self._worker_obs(obs), info
 
-    def _close_segment(self, obs: dict, terminal: bool) -> None:
+    def _close_segment(self, obs: dict, terminal: bool) -> np.ndarray:
+        """Queue the running segment for the master; returns its input at ``obs``."""
         seg = self._seg
-        closed = (seg.start, seg.code, seg.ret, seg.steps, master_input(obs), float(terminal))
-        self.hierarchy.segments.append(closed)
+        x = master_input(obs, seg.code, self.hierarchy.params.codes)
+        closed = (seg.start, seg.code, seg.ret, seg.steps, x, float(terminal))
+        if self.explore:
+            self.hierarchy.segments.append(closed)
+        return x
 
     def _next_window(self, action) -> np.ndarray:
         """A new (L, D) window: the old one shifted by a step, then (achieved goal, action, 1)."""
@@ -106,19 +111,19 @@ class CodeConditionedEnv(gym.Wrapper):
         ep.returns["planner"] += planner
         ep.snippets.append(snippet)
         ep.codes.append(self._code)
+        ep.rewards.append([float(env_reward), 0.0, p.lam * planner])  # posterior: at sampling
         if not self.explore:
             ep.positions.append(np.asarray(obs["achieved_goal"]).copy())
         self._obs, self._t, self._prev_code = obs, self._t + 1, self._code
         if terminated or truncated:
-            if self.explore:
-                self._close_segment(obs, terminated)
+            # fixed mode: a truncated episode is over for the master too (see agents.tabular)
+            self._close_segment(obs, terminated or (truncated and p.code_mode == "fixed"))
             ep.success, ep.length = bool(info.get("is_success", terminated)), self._t
             self.finished.append(ep)
         elif p.code_mode == "reselect" and self._t % p.reselect_every == 0:
-            if self.explore:
-                self._close_segment(obs, False)
-            self._code = h.choose_code(obs, self.explore, self.np_random)
-            self._seg = Segment(master_input(obs), self._code)
+            x = self._close_segment(obs, False)
+            self._code = h.choose_code(x, self.explore, self.np_random)
+            self._seg = Segment(x, self._code)
         return self._worker_obs(obs), reward, terminated, truncated, info
 
     def take_episodes(self) -> list[Episode]:
@@ -152,6 +157,9 @@ class IntrinsicReplayBuffer(DictReplayBuffer):
         self.hierarchy: Hierarchy | None = None
 
     def add(self, obs, next_obs, action, reward, done, infos) -> None:
+        """Also: the worker bootstraps under the code that acted (each code's worker is its
+        own option; a re-selection is the master's business), as on the grid."""
+        next_obs = {**next_obs, "code": obs["code"]}
         pos = self.pos
         for e, info in enumerate(infos):
             self.snippets[pos, e] = info["snippet"]

@@ -16,7 +16,14 @@ from envs.grid import BatchedGridMaze
 
 
 class TabularHierarchy:
-    """Master Q[p, s, g, c] and worker Q[p, s, c, a]; ``seen_next`` records observed moves."""
+    """Master Q[p, s, g, h, c] and worker Q[p, s, c, a]; ``seen_next`` records observed moves.
+
+    ``h`` is the code being followed when the master decides (``K`` at an episode's first
+    step: none yet), so the planner's switch penalty is a function of the master's state.
+    ``goal_slot`` maps goal ids to the master's goal axis: every goal has its own rows while
+    training; a per-goal adaptation copy keeps only its own goal's rows (slot 0), so a maze
+    with hundreds of unseen goals does not copy the whole table hundreds of times.
+    """
 
     def __init__(
         self,
@@ -28,12 +35,14 @@ class TabularHierarchy:
         worker_init: float = 0.0,
         copies: int = 1,
     ) -> None:
-        self.master_q = np.full((copies, n_states, n_goals, n_codes), master_init)
+        self.n_codes = n_codes
+        self.master_q = np.full((copies, n_states, n_goals, n_codes + 1, n_codes), master_init)
         self.worker_q = np.full((copies, n_states, n_codes, n_actions), worker_init)
         self.worker_visits = np.zeros((copies, n_states, n_codes, n_actions), dtype=np.int64)
         self.seen_next = np.full((n_states, n_actions), -1, dtype=np.int64)
+        self.goal_slot = np.arange(n_goals)
 
-    TABLES = ("master_q", "worker_q", "worker_visits", "seen_next")
+    TABLES = ("master_q", "worker_q", "worker_visits", "seen_next", "goal_slot")
 
     def state(self) -> dict:
         return {name: getattr(self, name) for name in self.TABLES}
@@ -41,43 +50,78 @@ class TabularHierarchy:
     def load_state(self, state: dict) -> None:
         for name in self.TABLES:
             setattr(self, name, state[name])
+        self.n_codes = self.worker_q.shape[2]
+
+    def master_values(self, cp, s, g, held) -> np.ndarray:
+        """(n, K) master values of deciding at state s for goal g while following ``held``."""
+        return self.master_q[cp, s, self.goal_slot[g], held]
 
     def worker_update(self, cp, s, c, a, reward, s_next, terminated, p: TabularParams) -> None:
-        """One Q-learning step per transition (copy, state, code, action) -> next state."""
+        """One Q-learning step per transition (copy, state, code, action) -> next state, in
+        batch order: a transition repeating an earlier one's entry waits for the next round,
+        so every transition counts (a fancy-index write keeps one per entry)."""
         q = self.worker_q
-        boot = q[cp, s_next, c].max(axis=1) * (1.0 - terminated)
-        target = reward + p.gamma * boot
-        q_sa = q[cp, s, c, a]
-        q[cp, s, c, a] = q_sa + p.worker_lr * (target - q_sa)
-        self.worker_visits[cp, s, c, a] += 1
+        for i in sequential_rounds(np.ravel_multi_index((cp, s, c, a), q.shape)):
+            boot = q[cp[i], s_next[i], c[i]].max(axis=1) * (1.0 - terminated[i])
+            target = reward[i] + p.gamma * boot
+            q_sa = q[cp[i], s[i], c[i], a[i]]
+            q[cp[i], s[i], c[i], a[i]] = q_sa + p.worker_lr * (target - q_sa)
+        np.add.at(self.worker_visits, (cp, s, c, a), 1)
 
-    def master_update(self, cp, s0, g, c, ret, k, s1, term, lr: float, gamma: float) -> None:
-        """One SMDP Q-learning step per closed segment: code c taken at s0 for goal g ran k
-        steps to s1 (``term``: the episode ended there) and earned discounted return ``ret``."""
-        q = self.master_q
-        target = smdp_target(ret, k, q[cp, s1, g].max(axis=1), term, gamma)
-        q[cp, s0, g, c] += lr * (target - q[cp, s0, g, c])
+    def master_update(self, segments: tuple, lr: float, gamma: float) -> None:
+        """One SMDP Q-learning step per closed segment ``(cp, s0, g, h, c, ret, k, s1, term)``:
+        code c, chosen at s0 for goal g while following h, ran k steps to s1 (``term``: the
+        episode ended there, nothing to bootstrap) and earned discounted return ``ret``; at
+        s1 the code being followed is c. Repeated entries are applied in turn, as above."""
+        cp, s0, g, h, c, ret, k, s1, term = segments
+        q, slot = self.master_q, self.goal_slot[g]
+        for i in sequential_rounds(np.ravel_multi_index((cp, s0, slot, h, c), q.shape)):
+            boot = q[cp[i], s1[i], slot[i], c[i]].max(axis=1)
+            target = smdp_target(ret[i], k[i], boot, term[i], gamma)
+            entry = (cp[i], s0[i], slot[i], h[i], c[i])
+            q[entry] += lr * (target - q[entry])
 
-    def replicate(self, copies: int) -> TabularHierarchy:
-        """``copies`` independent clones of copy 0 (one per goal to adapt on)."""
+    def replicate(self, copies: int, goals: np.ndarray | None = None) -> TabularHierarchy:
+        """``copies`` independent clones of copy 0; with ``goals`` (one per copy) copy j keeps
+        only goal j's master rows."""
         clone = TabularHierarchy.__new__(TabularHierarchy)
-        clone.master_q = np.repeat(self.master_q[:1], copies, axis=0)
+        clone.n_codes = self.n_codes
+        if goals is None:
+            clone.master_q = np.repeat(self.master_q[:1], copies, axis=0)
+            clone.goal_slot = self.goal_slot.copy()
+        else:
+            rows = self.master_q[0][:, self.goal_slot[np.asarray(goals)]]  # (S, copies, ...)
+            clone.master_q = np.ascontiguousarray(np.moveaxis(rows, 1, 0)[:, :, None])
+            clone.goal_slot = np.zeros_like(self.goal_slot)
         clone.worker_q = np.repeat(self.worker_q[:1], copies, axis=0)
         clone.worker_visits = np.repeat(self.worker_visits[:1], copies, axis=0)
         clone.seen_next = self.seen_next.copy()
         return clone
 
 
-def epsilon_greedy(values: np.ndarray, epsilon: float, rng: np.random.Generator) -> np.ndarray:
-    """Argmax over the last axis, random among ties, uniformly random with prob. epsilon.
+def sequential_rounds(keys: np.ndarray) -> list[np.ndarray]:
+    """Positions of a batch, split into rounds in which no key repeats, keeping batch order
+    within each key: round r holds every key's (r + 1)-th occurrence."""
+    if len(np.unique(keys)) == len(keys):
+        return [np.arange(len(keys))]
+    order = np.argsort(keys, kind="stable")
+    ranked = keys[order]
+    first = np.r_[True, ranked[1:] != ranked[:-1]]
+    group_start = np.maximum.accumulate(np.where(first, np.arange(len(keys)), 0))
+    rank = np.empty(len(keys), dtype=np.int64)
+    rank[order] = np.arange(len(keys)) - group_start
+    return [np.flatnonzero(rank == r) for r in range(rank.max() + 1)]
 
-    With epsilon == 0 the choice is the plain first-index argmax: greedy evaluation stays
-    deterministic and independent of the RNG.
-    """
+
+def epsilon_greedy(values: np.ndarray, epsilon: float, rng: np.random.Generator) -> np.ndarray:
+    """Argmax over the last axis, uniformly random among exact ties, uniformly random with
+    prob. epsilon. Ties are broken from ``rng`` (seeded) in every choice, greedy ones too:
+    a first-index argmax would make untrained rows all pick action / code 0."""
     n, k = values.shape
+    ties = values == values.max(axis=1, keepdims=True)
+    best = (ties * (rng.random((n, k)) + 1e-12)).argmax(axis=1)
     if epsilon == 0.0:
-        return values.argmax(axis=1)
-    best = (values + rng.random((n, k)) * 1e-9).argmax(axis=1)
+        return best
     explore = rng.random(n) < epsilon
     return np.where(explore, rng.integers(k, size=n), best)
 
@@ -100,7 +144,7 @@ class RunningEpisodes:
         self.hist_s = np.full((n, window), -1, dtype=np.int64)
         self.hist_a = np.full((n, window), -1, dtype=np.int64)
         self.terms = np.zeros((n, len(TERMS)))
-        self.traces: list[list[tuple[int, int, int]]] = [[] for _ in range(n)]
+        self.traces: list[list[tuple]] = [[] for _ in range(n)]  # (s, a, c, *rewards)
 
     def push_window(self, states: np.ndarray, actions: np.ndarray) -> None:
         self.hist_s = np.roll(self.hist_s, -1, axis=1)
@@ -111,8 +155,9 @@ class RunningEpisodes:
         self.t += 1
         self.terms += np.stack([terms.env, terms.posterior, terms.planner], axis=1)
         if self.record:
+            learned = np.stack(terms.weighted(), axis=1)  # the terms as the worker adds them
             for i, trace in enumerate(self.traces):
-                trace.append((int(states[i]), int(actions[i]), int(codes[i])))
+                trace.append((int(states[i]), int(actions[i]), int(codes[i]), *learned[i]))
 
     def finish(self, idx: np.ndarray, goals, terminated, keep: np.ndarray) -> list[Episode]:
         """End the episodes of envs ``idx``; the ones in ``keep`` are returned as episodes."""
@@ -126,9 +171,9 @@ class RunningEpisodes:
                 returns=dict(zip(TERMS, self.terms[i].tolist(), strict=True)),
             )
             if self.record:
-                ep.states, ep.actions, ep.codes = (
-                    list(v) for v in zip(*self.traces[i], strict=True)
-                )
+                states, actions, codes, *rewards = zip(*self.traces[i], strict=True)
+                ep.states, ep.actions, ep.codes = list(states), list(actions), list(codes)
+                ep.rewards = [list(r) for r in zip(*rewards, strict=True)]
             episodes.append(ep)
         for i in idx:
             self.traces[i] = []
@@ -185,6 +230,7 @@ class HierarchyRunner:
         self.codes = np.zeros(n, dtype=np.int64)
         zeros = np.zeros(n, dtype=np.int64)
         self.seg = Segment(self.env.states.copy(), zeros.copy(), np.zeros(n), zeros.copy())
+        self.seg.held = np.full(n, self.params.codes, dtype=np.int64)
 
     def state(self) -> dict:
         """The episodes in progress and the segments not yet learned from (exact resume)."""
@@ -247,7 +293,10 @@ class HierarchyRunner:
         done = terminated | truncated
         if done.any():
             if learn_master:
-                self._close_segments(done & live, nxt, terminal=terminated)
+                # fixed mode: a truncated episode is over for the master too; its end state
+                # is never a decision state, so its values never train (nothing to bootstrap)
+                ended = terminated | truncated if self.params.code_mode == "fixed" else terminated
+                self._close_segments(done & live, nxt, terminal=ended)
             idx = np.flatnonzero(done)
             self.episodes += run.finish(idx, goals, terminated, keep=live)
             if resample_goals and len(self.goal_pool) != env.n:
@@ -268,17 +317,19 @@ class HierarchyRunner:
             self._close_segments(boundary & ~first & live, states, np.zeros_like(first))
         if boundary.any():
             idx = np.flatnonzero(boundary)
-            q = self.agent.master_q[self.copy[idx], states[idx], self.env.goals[idx]]
+            held = np.where(first[idx], p.codes, self.codes[idx])
+            q = self.agent.master_values(self.copy[idx], states[idx], self.env.goals[idx], held)
             self.codes[idx] = epsilon_greedy(q, eps_master, self.rng)
-            self.seg.start[idx], self.seg.code[idx] = states[idx], self.codes[idx]
-            self.seg.ret[idx], self.seg.steps[idx] = 0.0, 0
+            seg = self.seg
+            seg.start[idx], seg.code[idx], seg.held[idx] = states[idx], self.codes[idx], held
+            seg.ret[idx], seg.steps[idx] = 0.0, 0
 
     def _reward_terms(self, r_env, previous, codes, first) -> RewardTerms:
         p = self.params
         if self.posterior is not None and p.beta != 0.0:
             tokens = self.posterior.tokens(self.running.hist_s, self.running.hist_a)
             log_q = self.posterior.log_probs(tokens)[np.arange(len(codes)), codes]
-            r_post = posterior_reward(log_q, p.codes)
+            r_post = posterior_reward(log_q, self.posterior.log_marginal(codes), p.codes)
             if self.posterior_trainer is not None:
                 self.posterior_trainer.add(tokens, codes)
         else:
@@ -289,13 +340,14 @@ class HierarchyRunner:
     def _close_segments(self, mask, end_states, terminal) -> None:
         """Queue the segments of envs in ``mask`` for the master's next update."""
         idx, seg = np.flatnonzero(mask), self.seg
-        fields = (self.copy, seg.start, self.env.goals, seg.code, seg.ret, seg.steps, end_states)
+        fields = (self.copy, seg.start, self.env.goals, seg.held, seg.code, seg.ret, seg.steps)
+        fields += (end_states,)
         self._segments.append((*(f[idx] for f in fields), terminal[idx].astype(np.float64)))
 
     def update_master(self) -> None:
         """SMDP Q-learning on the segments collected since the last update, in order."""
         for segments in self._segments:
-            self.agent.master_update(*segments, self.params.master_lr, self.params.gamma)
+            self.agent.master_update(segments, self.params.master_lr, self.params.gamma)
         self._segments.clear()
 
     def take_episodes(self) -> list[Episode]:
@@ -312,18 +364,22 @@ def greedy_episodes(
     max_steps: int,
     copy_of_env: np.ndarray | None = None,
     starts: np.ndarray | None = None,
+    seed: int = 0,
 ) -> list[Episode]:
     """One greedy episode per goal (no exploration, no learning), with full traces, in order.
 
-    Episodes start at ``starts`` (state ids, one per goal) or at the maze's start cells.
+    Episodes start at ``starts`` (state ids, one per goal) or at the maze's first start cell;
+    ``seed`` draws the tie-breaks among equal values.
     """
+    if starts is None:
+        starts = np.full(len(goals), spec.index(spec.starts[0]))
     env = BatchedGridMaze(spec, len(goals), max_episode_steps=max_steps)
     runner = HierarchyRunner(
         agent,
         env,
         params,
         posterior,
-        np.random.default_rng(0),
+        np.random.default_rng(seed),
         goal_pool=np.asarray(goals),
         copy_of_env=copy_of_env,
         record=True,

@@ -78,8 +78,9 @@ class GridMaze(MultiGoalEnv[Cell]):
         self._goal_code = self._codes[self.goal_id]
 
     def is_success(self, achieved_goal: np.ndarray, desired_goal: np.ndarray) -> np.ndarray:
-        if self.obs_mode == "index":
-            return np.asarray(achieved_goal == desired_goal)
+        if self.obs_mode == "index":  # SB3 / HER hand Discrete goals over as (batch, 1)
+            same = np.asarray(achieved_goal == desired_goal)
+            return same[..., 0] if same.ndim and same.shape[-1] == 1 else same
         return np.all(achieved_goal == desired_goal, axis=-1)
 
     # ----------------------------------------------------------------- dynamics

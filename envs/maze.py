@@ -48,7 +48,11 @@ class MazeSpec:
         if not self.starts:
             # No 'S': start from the first free cell in reading order, so every maze is usable.
             object.__setattr__(self, "starts", (self.free_cells[0],))
-        for goal in self.goals:
+        for i, goal in enumerate(self.goals):
+            if goal in self.goals[:i]:
+                raise MazeError(f"training goal {goal} is listed twice; give each goal once")
+            if goal in self.starts:
+                raise MazeError(f"training goal {goal} is a start cell; choose another free cell")
             self.check_reachable(goal)
 
     # ----------------------------------------------------------------- construction

@@ -10,7 +10,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from agents.episode import Episode
+from agents.episode import TERMS, Episode
 
 
 @dataclass
@@ -20,7 +20,7 @@ class RecordedEpisode:
     points: np.ndarray  # (T + 1, 2)
     codes: np.ndarray  # (T,)
     log_q: np.ndarray | None  # (T, K) posterior log-beliefs, None for a flat run
-    env_reward: np.ndarray  # (T,)
+    rewards: np.ndarray  # (T, 3): env, beta * posterior, lambda * planner, as learned
     goal: np.ndarray  # (2,)
     goal_label: str
     success: bool
@@ -38,14 +38,12 @@ def tabular_recorded(training, records: list[Episode]) -> list[RecordedEpisode]:
     for ep in records:
         states, actions, codes = snippets_of([ep], window)
         log_q = training.posterior.log_probs(training.posterior.tokens(states, actions))
-        reward = np.zeros(len(codes))
-        reward[-1] = float(ep.success)
         episodes.append(
             RecordedEpisode(
                 points=cells[visited_states(spec, ep)],
                 codes=codes,
                 log_q=log_q,
-                env_reward=reward,
+                rewards=np.asarray(ep.rewards, dtype=np.float64).reshape(-1, len(TERMS)),
                 goal=cells[ep.goal],
                 goal_label=str(spec.free_cells[ep.goal]),
                 success=ep.success,
@@ -61,17 +59,18 @@ def neural_recorded(training, greedy: list[Episode]) -> list[RecordedEpisode]:
     for ep in greedy:
         codes = np.asarray(ep.codes, dtype=np.int64)
         log_q = None
+        rewards = np.asarray(ep.rewards, dtype=np.float64).reshape(-1, len(TERMS))
         if training.hierarchical and len(ep.snippets):
-            log_q = training.hierarchy.posterior.log_probs(np.stack(ep.snippets))
-        reward = np.zeros(len(codes))
-        reward[-1] = float(ep.success)
+            h = training.hierarchy
+            log_q = h.posterior.log_probs(np.stack(ep.snippets))
+            rewards[:, 1] = h.params.beta * h.intrinsic_reward(np.stack(ep.snippets), codes)
         hand = training.config.world == "hand"
         episodes.append(
             RecordedEpisode(
                 points=world.plot_xy(np.asarray(ep.positions)),
                 codes=codes,
                 log_q=log_q,
-                env_reward=reward,
+                rewards=rewards,
                 goal=world.goal_point(ep.goal),
                 goal_label=world.goal_name(ep.goal),
                 success=ep.success,

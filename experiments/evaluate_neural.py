@@ -46,10 +46,11 @@ def greedy(run: NeuralRun, goals: list | None = None, code: int | None = None) -
         positions = []  # the flat run's path (the hierarchy's wrapper keeps its own)
         if not run.hierarchical:
             positions.append(np.asarray(obs["achieved_goal"]).copy())
-        done, length, success = False, 0, False
+        done, length, success, rewards = False, 0, False, []
         while not done:
             action, _ = run.model.predict(obs, deterministic=True)
-            obs, _, terminated, truncated, info = env.step(action)
+            obs, reward, terminated, truncated, info = env.step(action)
+            rewards.append([float(reward), 0.0, 0.0])
             length += 1
             done, success = terminated or truncated, bool(info.get("is_success", terminated))
             if not run.hierarchical:
@@ -57,7 +58,7 @@ def greedy(run: NeuralRun, goals: list | None = None, code: int | None = None) -
         if run.hierarchical:
             (ep,) = env.take_episodes()
         else:
-            ep = Episode(goal, success, length, codes=[0] * length, positions=positions)
+            ep = Episode(goal, success, length, [0] * length, rewards=rewards, positions=positions)
         ep.goal, ep.success, ep.length = world.check_goal(goal), success, length
         ep.optimal_length = optimal_length(world, ep.goal)
         episodes.append(ep)

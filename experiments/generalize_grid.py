@@ -48,9 +48,11 @@ def training_value_table(training: GridTraining) -> tuple[np.ndarray, np.ndarray
     goals = training.train_goal_ids
     n_states = spec.n_states
     agent = training.agent.replicate(1)
-    codes = agent.master_q[0, spec.index(spec.starts[0]), goals].argmax(axis=1)
-    agent.master_q[0, :, goals] = 0.0
-    agent.master_q[0, :, goals, codes] = 1.0
+    start, none = spec.index(spec.starts[0]), config.codes
+    codes = agent.master_values(0, start, goals, none).argmax(axis=1)
+    table = agent.master_q[0]  # (S, G, K + 1, K): training keeps every goal's own rows
+    table[:, goals] = 0.0
+    table[:, goals, :, codes] = 1.0
     starts = np.repeat(np.arange(n_states), len(goals))
     episodes = greedy_episodes(
         agent,
@@ -97,33 +99,42 @@ def method_agent(method, training, unseen, predicted) -> tuple[TabularHierarchy,
         **{f.name: getattr(config, f.name) for f in dataclasses.fields(TabularParams)}
     )
     params.beta = 0.0
-    if method == "scratch":
+    if method in ("scratch", "scratch_zero"):
+        # a flat Q-learner: one code, no planner; `scratch` starts like the hierarchy's
+        # worker (optimistic, the strongest fair baseline), `scratch_zero` from Q = 0
         params.codes, params.code_mode, params.lam = 1, "fixed", 0.0
-        return TabularHierarchy(spec.n_states, spec.n_states, 4, 1, copies=n_copies), params
-    agent = training.agent.replicate(n_copies)
+        init = 0.0 if method == "scratch_zero" else config.worker_init
+        agent = TabularHierarchy(spec.n_states, 1, 4, 1, init, init, copies=n_copies)
+        agent.goal_slot = np.zeros(spec.n_states, dtype=np.int64)
+        return agent, params
+    agent = training.agent.replicate(n_copies, goals=unseen)
     if method == "ihrl_uvfa":
-        # One new code per unseen goal whose worker values are the UVFA prediction, and a
-        # master row that prefers it; then the hierarchy adapts as usual.
-        seeds = np.stack(
-            [
-                seeded_q(predicted[:, j], g, agent.seen_next, config.gamma)
-                for j, g in enumerate(unseen)
-            ]
-        )
-        agent.worker_q = np.concatenate([agent.worker_q, seeds[:, :, None, :]], axis=2)
-        agent.worker_visits = np.pad(agent.worker_visits, ((0, 0), (0, 0), (0, 1), (0, 0)))
-        v_hat = config.gamma ** (np.maximum(predicted.T, 1.0) - 1.0)  # (U, S)
-        agent.master_q = np.pad(agent.master_q, ((0, 0), (0, 0), (0, 0), (0, 1)))
-        rows = np.arange(n_copies)
-        agent.master_q[rows, :, unseen, : params.codes] = 0.0
-        agent.master_q[rows, :, unseen, params.codes] = v_hat
+        seed_uvfa_code(agent, unseen, predicted, config.gamma)
         params.codes += 1
     return agent, params
+
+
+def seed_uvfa_code(agent: TabularHierarchy, unseen: np.ndarray, predicted, gamma: float) -> None:
+    """One new code per unseen goal whose worker values are the UVFA prediction, and master
+    values that prefer it wherever it is decided (whichever code is being followed); then the
+    hierarchy adapts as usual."""
+    seeds = np.stack(
+        [seeded_q(predicted[:, j], g, agent.seen_next, gamma) for j, g in enumerate(unseen)]
+    )
+    agent.worker_q = np.concatenate([agent.worker_q, seeds[:, :, None, :]], axis=2)
+    agent.worker_visits = np.pad(agent.worker_visits, ((0, 0), (0, 0), (0, 1), (0, 0)))
+    old = agent.master_q  # (U, S, 1, K + 1, K); held index K is "none"
+    k = old.shape[-1]
+    master = np.zeros((*old.shape[:3], k + 2, k + 1))  # the old codes: 0 for this goal
+    master[..., k] = (gamma ** (np.maximum(predicted.T, 1.0) - 1.0))[:, :, None, None]
+    agent.master_q, agent.n_codes = master, k + 1
 
 
 def adapt(
     method: str, training: GridTraining, unseen: np.ndarray, gen: GeneralizeConfig, predicted
 ):
+    """Every unseen goal's own copy: zero-shot, then one adaptation episode per round up to
+    the budget, a greedy evaluation after each (from the maze's first start)."""
     spec, config = training.spec, training.config
     limit = config.time_limit(spec)
     agent, params = method_agent(method, training, unseen, predicted)
@@ -133,7 +144,25 @@ def adapt(
     runner = HierarchyRunner(agent, env, params, None, rng, goal_pool=unseen, copy_of_env=copies)
     start = spec.index(spec.starts[0])
     optimal = spec.distances[start, unseen]
-    solved_at = np.full(len(unseen), -1)
+
+    def evaluate(seed: int):
+        evals = greedy_episodes(
+            agent,
+            spec,
+            unseen,
+            params,
+            None,
+            limit,
+            copy_of_env=copies,
+            starts=np.full(len(unseen), start),
+            seed=seed,
+        )
+        return np.array([ep.success for ep in evals]), np.array([ep.length for ep in evals])
+
+    # zero-shot: the expected greedy success over the tie-breaking randomness
+    zero_shot = np.mean([evaluate(draw)[0] for draw in range(gen.zero_shot_draws)], axis=0)
+    success = np.zeros((gen.budget + 1, len(unseen)), dtype=bool)
+    success[0], lengths = evaluate(config.seed)
     win_curve, path_curve = [], []
     for episode in range(gen.budget + 1):
         if episode > 0:  # one adaptation episode for every goal
@@ -145,22 +174,20 @@ def adapt(
                 )
                 active &= ~done
             runner.update_master()
-        evals = greedy_episodes(agent, spec, unseen, params, None, limit, copy_of_env=copies)
-        success = np.array([ep.success for ep in evals])
-        lengths = np.array([ep.length for ep in evals])
-        solved_at[(solved_at < 0) & success] = episode
-        win_curve.append(float(success.mean()))
-        path_curve.append(
-            float(np.median(lengths[success] / optimal[success])) if success.any() else None
-        )
+            success[episode], lengths = evaluate(config.seed + episode)
+        ok = success[episode]
+        win_curve.append(float(ok.mean()))
+        path_curve.append(float(np.median(lengths[ok] / optimal[ok])) if ok.any() else None)
+    first, stable = first_and_stable_success(success)
     per_goal = [
         {
             "goal": list(spec.free_cells[g]),
             "method": method,
-            "zero_shot_success": bool(solved_at[j] == 0),
-            "episodes_to_solve": int(solved_at[j]) if solved_at[j] >= 0 else None,
-            "final_win_rate": float(success[j]),
-            "path_length": int(lengths[j]) if success[j] else None,
+            "zero_shot_success": float(zero_shot[j]),
+            "episodes_to_solve": stable[j],
+            "episodes_to_first_success": first[j],
+            "final_win_rate": float(success[-1, j]),
+            "path_length": int(lengths[j]) if success[-1, j] else None,
             "optimal_length": int(optimal[j]),
         }
         for j, g in enumerate(unseen)
@@ -168,17 +195,32 @@ def adapt(
     return per_goal, {"win_rate": win_curve, "median_path_ratio": path_curve}
 
 
+def first_and_stable_success(success: np.ndarray) -> tuple[list, list]:
+    """Per goal (columns of the (evaluations, goals) table): the first evaluation that
+    succeeds, and the stable solve, the first after which every later one succeeds too
+    (None where there is none)."""
+    first = [int(np.argmax(col)) if col.any() else None for col in success.T]
+    failing_after = np.flip(np.cumsum(np.flip(~success, axis=0), axis=0), axis=0)
+    stable = [int(np.argmax(col == 0)) if col[-1] == 0 else None for col in failing_after.T]
+    return first, stable
+
+
 def summarise(per_goal: list[dict], budget: int) -> dict:
     """Medians over unseen goals; a goal not solved in the budget counts as 'more than budget'."""
-    solve = np.array(
-        [g["episodes_to_solve"] if g["episodes_to_solve"] is not None else np.inf for g in per_goal]
-    )
-    median = float(np.median(solve))
+
+    def median_of(key: str) -> float | None:
+        values = [np.inf if g[key] is None else g[key] for g in per_goal]
+        median = float(np.median(values))
+        return median if np.isfinite(median) else None
+
     ratios = [g["path_length"] / max(g["optimal_length"], 1) for g in per_goal if g["path_length"]]
     return {
         "zero_shot_win_rate": float(np.mean([g["zero_shot_success"] for g in per_goal])),
-        "median_episodes_to_solve": median if np.isfinite(median) else None,
-        "solved_within_budget": float(np.isfinite(solve).mean()),
+        "median_episodes_to_solve": median_of("episodes_to_solve"),
+        "median_episodes_to_first_success": median_of("episodes_to_first_success"),
+        "solved_within_budget": float(
+            np.mean([g["episodes_to_solve"] is not None for g in per_goal])
+        ),
         "final_win_rate": float(np.mean([g["final_win_rate"] for g in per_goal])),
         "median_path_ratio": float(np.median(ratios)) if ratios else None,
         "budget": budget,

@@ -219,6 +219,7 @@ METHOD_COLOURS = {
     "ihrl": "tab:blue",
     "ihrl_uvfa": "tab:green",
     "mlsh_warmup": "tab:orange",
+    "scratch_zero": "tab:brown",
     "scratch": "tab:red",
 }
 

@@ -28,7 +28,7 @@ import numpy as np
 import rerun as rr
 import rerun.blueprint as rrb
 
-from agents.rewards import posterior_reward
+from agents.episode import TERMS
 from experiments.config import ConfigError
 from experiments.episodes import RecordedEpisode, neural_recorded, tabular_recorded
 from experiments.plots import code_colours
@@ -236,18 +236,11 @@ def write_recording(
             indexes=index,
             columns=rr.Points2D.columns(positions=points[1:], class_ids=ep.codes),
         )
-        rec.send_columns(
-            "reward/env", indexes=index, columns=rr.Scalars.columns(scalars=ep.env_reward)
-        )
-        planner = -np.r_[0.0, (np.diff(ep.codes) != 0).astype(float)]
-        rec.send_columns(
-            "reward/planner", indexes=index, columns=rr.Scalars.columns(scalars=planner)
-        )
-        if ep.log_q is not None:
-            bonus = posterior_reward(ep.log_q[np.arange(len(ep.codes)), ep.codes], n_codes)
+        for term, values in zip(TERMS, ep.rewards.T, strict=True):  # as the worker learned them
             rec.send_columns(
-                "reward/posterior", indexes=index, columns=rr.Scalars.columns(scalars=bonus)
+                f"reward/{term}", indexes=index, columns=rr.Scalars.columns(scalars=values)
             )
+        if ep.log_q is not None:
             belief = np.exp(ep.log_q)
             for c in range(n_codes):
                 rec.send_columns(

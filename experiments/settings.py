@@ -19,7 +19,7 @@ from experiments.worlds import WorldSettings
 World = Literal["grid", "point-maze", "point-arena", "hand"]
 Method = Literal["ihrl", "flat_her"]
 Algo = Literal["auto", "dqn", "sac", "ddpg"]
-GridMethod = Literal["ihrl", "ihrl_uvfa", "mlsh_warmup", "scratch"]
+GridMethod = Literal["ihrl", "ihrl_uvfa", "mlsh_warmup", "scratch", "scratch_zero"]
 GRID_METHODS: tuple[str, ...] = GridMethod.__args__
 
 
@@ -163,6 +163,9 @@ class GeneralizeConfig:
         0.05, "worker exploration while adapting, every method alike", low=0.0, high=1.0
     )
     methods: list[GridMethod] = param(list(GRID_METHODS), "methods to compare")
+    zero_shot_draws: int = param(
+        20, "greedy evaluations before adapting, over which zero-shot success is averaged", low=1
+    )
 
 
 @dataclass

@@ -111,7 +111,7 @@ class NeuralTraining:
         )
         if self.hierarchical:
             self.model.replay_buffer.hierarchy = self.hierarchy
-        self.eval_env = self._wrap(make_world(c.world_settings()), explore=False)
+        self.eval_env = self._wrap(self._world(), explore=False)
 
     @property
     def hierarchical(self) -> bool:
@@ -124,11 +124,13 @@ class NeuralTraining:
     def _wrap(self, world: MultiGoalEnv, explore: bool):
         return CodeConditionedEnv(world, self.hierarchy, explore) if self.hierarchical else world
 
-    def _make_train_env(self):
+    def _world(self):
+        """A fresh world with the rewards training sees (the step cost included)."""
         world = make_world(self.config.world_settings())
-        if self.config.step_cost:
-            world = StepCost(world, self.config.step_cost)
-        return Monitor(self._wrap(world, explore=True))
+        return StepCost(world, self.config.step_cost) if self.config.step_cost else world
+
+    def _make_train_env(self):
+        return Monitor(self._wrap(self._world(), explore=True))
 
     def greedy(self, goals: list | None = None, code: int | None = None) -> list[Episode]:
         return evaluate_neural.greedy(self, goals, code)

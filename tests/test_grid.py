@@ -83,3 +83,16 @@ def test_single_and_batched_give_identical_trajectories():
             if te or tr:
                 env.reset(options={"goal": goals[i]})
             assert env.state == batched.states[i]
+
+
+@pytest.mark.parametrize("env_id", ["ihrl/GridMaze-v0", "ihrl/PointMaze-v0", "ihrl/PointArena-v0"])
+def test_sb3_check_env_passes_on_every_registered_world(env_id):
+    """SB3's own checker (the vectorised compute_reward shape HER relies on included);
+    ihrl/HandReach-v0 runs it in tests/test_hand.py."""
+    import warnings
+
+    from stable_baselines3.common.env_checker import check_env as sb3_check_env
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        sb3_check_env(gym.make(env_id).unwrapped)

@@ -22,7 +22,10 @@ def hand():
 
 
 def test_registered_hand_passes_check_env():
+    from stable_baselines3.common.env_checker import check_env as sb3_check_env
+
     check_env(gym.make("ihrl/HandReach-v0").unwrapped, skip_render_check=True)
+    sb3_check_env(gym.make("ihrl/HandReach-v0").unwrapped, warn=False)
 
 
 def test_goal_set_is_seeded_and_split_one_per_finger_for_training(hand):

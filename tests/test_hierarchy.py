@@ -24,10 +24,17 @@ def test_reward_composition_sums_exactly_the_logged_terms():
     assert np.array_equal(terms.master, env + 0.7 * plan)
 
 
-def test_posterior_reward_is_zero_at_the_prior_and_bounded():
+def test_posterior_reward_never_pays_and_is_zero_when_the_code_is_recognised():
     k = 4
-    assert posterior_reward(np.log(np.full(3, 1 / k)), k) == pytest.approx(np.zeros(3))
-    assert posterior_reward(np.array([0.0, -50.0]), k).tolist() == [np.log(k), -np.log(k)]
+    prior = np.log(np.full(3, 1 / k))
+    assert posterior_reward(prior, prior, k) == pytest.approx(np.zeros(3))
+    # sure of the right code: 0 (no pay for staying); sure of another: -log K at the most
+    assert posterior_reward(np.array([0.0, -50.0]), prior[:2], k).tolist() == [0.0, -np.log(k)]
+    rng = np.random.default_rng(0)
+    log_q = np.log(rng.dirichlet(np.ones(k), size=200))
+    assert (
+        posterior_reward(log_q[:, 0], np.log(rng.dirichlet(np.ones(k), 200)[:, 0]), k) <= 0
+    ).all()
 
 
 def test_planner_reward_zero_for_one_code_negative_with_switches():

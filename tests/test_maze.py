@@ -118,3 +118,12 @@ def test_random_maze_properties(spec):
     dst = spec.transitions.reshape(-1)
     both = (dist[:, src] >= 0) & (dist[:, dst] >= 0)
     assert (np.abs(dist[:, src] - dist[:, dst])[both] <= 1).all()
+
+
+@pytest.mark.parametrize(
+    "goals, words", [([(1, 2), (1, 2)], "listed twice"), ([(1, 1)], "is a start cell")]
+)
+def test_duplicate_goals_and_a_goal_on_the_start_are_refused(goals, words):
+    spec = MazeSpec.from_text("#####\n#S..#\n#...#\n#####")
+    with pytest.raises(MazeError, match=words):
+        spec.with_goals(goals)

@@ -81,8 +81,10 @@ def test_intrinsic_reward_is_computed_at_sample_time_from_the_current_posterior(
     before = sample()
     np.random.seed(3)
     rows = np.random.randint(0, buffer.size(), size=32)
+    codes = buffer.codes[rows, 0]
+    log_q = h.posterior.log_probs(buffer.snippets[rows, 0])[np.arange(32), codes]
     expected = buffer.base_rewards[rows, 0] + 0.5 * posterior_reward(
-        h.posterior.log_probs(buffer.snippets[rows, 0])[np.arange(32), buffer.codes[rows, 0]], 4
+        log_q, h.posterior.log_marginal(codes), 4
     )
     np.testing.assert_allclose(before, expected, rtol=1e-5, atol=1e-6)
     with torch.no_grad():

@@ -93,7 +93,7 @@ def test_save_then_load_gives_identical_actions_and_codes(tmp_path):
     a, _ = training.model.predict(obs, deterministic=True)
     b, _ = loaded.model.predict(obs, deterministic=True)
     np.testing.assert_array_equal(a, b)
-    x = torch.randn(8, 6)
+    x = torch.randn(8, training.hierarchy.master.net[0].in_features)
     torch.testing.assert_close(training.hierarchy.master(x), loaded.hierarchy.master(x))
     snippets = rng.normal(size=(8, 1, training.hierarchy.token_size))
     np.testing.assert_array_equal(

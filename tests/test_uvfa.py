@@ -68,7 +68,7 @@ def test_generalize_cli_writes_every_method(tmp_path):
     )
     assert code == 0
     result = json.loads((out / "generalization.json").read_text())
-    assert set(result["methods"]) == {"ihrl", "ihrl_uvfa", "mlsh_warmup", "scratch"}
+    assert set(result["methods"]) == {"ihrl", "ihrl_uvfa", "mlsh_warmup", "scratch", "scratch_zero"}
     for summary in result["methods"].values():
         assert {
             "zero_shot_win_rate",
@@ -90,3 +90,28 @@ def test_generalize_cli_writes_every_method(tmp_path):
     }
     assert (out / "figures" / "figure6_generalization.png").is_file()
     assert (out / "figures" / "episodes_to_solve_heatmaps.png").is_file()
+
+
+def test_stable_solve_is_the_first_evaluation_after_which_every_one_succeeds():
+    from experiments.generalize_grid import first_and_stable_success
+
+    success = np.array(
+        [[0, 0, 1], [1, 0, 1], [0, 1, 1], [1, 1, 0], [1, 1, 1]], dtype=bool
+    )  # 5 evaluations (rows) of 3 goals
+    first, stable = first_and_stable_success(success)
+    assert first == [1, 2, 0]
+    assert stable == [3, 2, 4]
+    assert first_and_stable_success(np.array([[1], [0]], dtype=bool)) == ([0], [None])
+
+
+def test_scratch_starts_like_the_hierarchys_worker_and_scratch_zero_from_zero():
+    from experiments.generalize_grid import method_agent, unseen_goal_ids
+    from experiments.settings import GridConfig
+    from experiments.train_grid import GridTraining
+
+    training = GridTraining(GridConfig(maze="open", worker_init=1.0, steps=10))
+    unseen = unseen_goal_ids(training)
+    fair, params = method_agent("scratch", training, unseen, None)
+    assert (fair.worker_q == 1.0).all() and params.codes == 1
+    zero, _ = method_agent("scratch_zero", training, unseen, None)
+    assert (zero.worker_q == 0.0).all()

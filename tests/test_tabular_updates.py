@@ -1,0 +1,91 @@
+"""The tabular algorithm against answers known by hand: applied updates, SMDP targets,
+random tie-breaks, mutual information, snippet alignment."""
+
+import numpy as np
+import pytest
+
+from agents.episode import Episode
+from agents.metrics import information, snippets_of
+from agents.params import TabularParams
+from agents.tabular import HierarchyRunner, TabularHierarchy, epsilon_greedy, sequential_rounds
+from envs.grid import BatchedGridMaze
+from envs.maze import MazeSpec
+
+OPEN = "#####\n#S..#\n#...#\n#..G#\n#####"
+
+
+def test_every_repeated_worker_transition_is_applied_in_turn():
+    agent = TabularHierarchy(4, 4, 2, 1)
+    p = TabularParams(gamma=0.9, worker_lr=0.5)
+    n = 32  # 32 envs making the same move from the same state with the same code
+    same = np.zeros(n, dtype=np.int64)
+    agent.worker_update(same, same, same, same, np.ones(n), same + 1, np.ones(n), p)
+    # sequentially: q <- q + 0.5 (1 - q), 32 times from 0
+    assert agent.worker_q[0, 0, 0, 0] == pytest.approx(1 - 0.5**n)
+    assert agent.worker_visits.sum() == n
+
+
+def test_every_repeated_master_segment_is_applied_and_the_target_is_smdp():
+    agent = TabularHierarchy(4, 4, 2, 2, master_init=0.0)
+    agent.master_q[0, 3, 1, 0, :] = [2.0, 5.0]  # the value at the end state (held code 0)
+    n, gamma, k = 8, 0.9, 3
+    z = np.zeros(n, dtype=np.int64)
+    segs = (z, z, z + 1, z + 2, z, np.full(n, 1.0), np.full(n, k), z + 3, np.zeros(n))
+    agent.master_update(segs, lr=0.5, gamma=gamma)
+    target = 1.0 + gamma**k * 5.0  # return + gamma^k max_c Q(s', g, held = c, .)
+    assert agent.master_q[0, 0, 1, 2, 0] == pytest.approx(target * (1 - 0.5**n))
+    terminal = TabularHierarchy(4, 4, 2, 2)
+    terminal.master_q[0, 3, 1, 0, :] = 5.0
+    terminal.master_update((*segs[:-1], np.ones(n)), lr=1.0, gamma=gamma)
+    assert terminal.master_q[0, 0, 1, 2, 0] == pytest.approx(1.0)  # no bootstrap after the end
+
+
+def test_sequential_rounds_hold_each_key_once_in_batch_order():
+    keys = np.array([5, 3, 5, 5, 3, 7])
+    rounds = sequential_rounds(keys)
+    assert [r.tolist() for r in rounds] == [[0, 1, 5], [2, 4], [3]]
+
+
+def test_ties_are_broken_at_random_and_seeded():
+    values = np.zeros((2000, 4))
+    picks = epsilon_greedy(values, 0.0, np.random.default_rng(0))
+    assert np.bincount(picks, minlength=4).min() > 400  # not always index 0
+    again = epsilon_greedy(values, 0.0, np.random.default_rng(0))
+    assert np.array_equal(picks, again)
+    values[:, 2] = 1.0
+    assert (epsilon_greedy(values, 0.0, np.random.default_rng(1)) == 2).all()
+
+
+def test_mutual_information_matches_the_analytic_value_and_is_signed():
+    k, n = 4, 400
+    codes = np.arange(n) % k
+    perfect = np.log(np.eye(k)[codes] * (1 - 1e-12) + 1e-12 / k)
+    assert information(perfect, codes, k)["mutual_information_nats"] == pytest.approx(np.log(k))
+    uniform = np.log(np.full((n, k), 1 / k))
+    assert information(uniform, codes, k)["mutual_information_nats"] == pytest.approx(0.0)
+    wrong = np.log(np.eye(k)[(codes + 1) % k] * 0.7 + 0.3 / k)  # worse than the prior
+    assert information(wrong, codes, k)["mutual_information_nats"] < 0.0
+
+
+def test_snippets_align_each_step_with_its_last_l_moves():
+    ep = Episode(
+        goal=0, success=True, length=3, codes=[1, 1, 0], states=[4, 5, 6], actions=[0, 1, 2]
+    )
+    states, actions, codes = snippets_of([ep], window=2)
+    assert states.tolist() == [[-1, 4], [4, 5], [5, 6]]
+    assert actions.tolist() == [[-1, 0], [0, 1], [1, 2]]
+    assert codes.tolist() == [1, 1, 0]
+
+
+def test_fixed_mode_truncation_does_not_bootstrap_the_master():
+    spec = MazeSpec.from_text(OPEN)
+    params = TabularParams(codes=2, master_init=1.0, worker_init=0.0, master_lr=1.0)
+    agent = TabularHierarchy(spec.n_states, spec.n_states, 4, 2, 1.0, 0.0)
+    env = BatchedGridMaze(spec, 1, max_episode_steps=1)  # every episode truncated at once
+    goal = spec.index(spec.goals[0])
+    runner = HierarchyRunner(agent, env, params, None, np.random.default_rng(0), np.array([goal]))
+    runner.step(0.0, 0.0, learn_worker=False)
+    runner.update_master()
+    start = spec.index(spec.starts[0])
+    chosen = agent.master_q[0, start, goal, 2]
+    assert sorted(chosen.tolist()) == [0.0, 1.0]  # target 0 (no reward, nothing after), not 0.95
