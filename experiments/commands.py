@@ -120,9 +120,11 @@ def cmd_reproduce(args: argparse.Namespace) -> None:
     from envs.maze import load_maze
     from experiments import reproduce
 
-    load_maze(args.maze)
-    config_path(f"{args.maze}_4goals")
-    reproduce.run(Path(args.out), maze=args.maze, seeds=args.seeds, budget=args.budget)
+    for maze in args.mazes:
+        load_maze(maze)
+        config_path(f"{maze}_4goals")
+        config_path(f"{maze}_8goals")
+    reproduce.run(Path(args.out), mazes=tuple(args.mazes), seeds=args.seeds, budget=args.budget)
 
 
 class DefaultsFormatter(argparse.ArgumentDefaultsHelpFormatter):
@@ -216,7 +218,10 @@ def add_study_commands(sub: argparse._SubParsersAction) -> None:
         sub, "reproduce", "the paper's experiments and the generalisation study, 5 seeds (make run)"
     )
     rep.add_argument(
-        "--maze", default="open", help="a maze with shipped MAZE_4goals/_8goals configs"
+        "--mazes",
+        nargs="+",
+        default=["open", "four_rooms"],
+        help="mazes with shipped MAZE_4goals / MAZE_8goals configs",
     )
     rep.add_argument("--seeds", type=int, default=5, help="seeds per config (0, 1, ...)")
     rep.add_argument("--budget", type=int, default=100, help="adaptation episodes per unseen goal")

@@ -1,7 +1,7 @@
 """``ihrl reproduce``: the paper's 4-goal / 8-goal experiments and the generalisation study.
 
 Every (config, seed) is an independent run directory; seeds run two at a time (one per core).
-The summary reports the median and the range over seeds, printed and as Markdown.
+The summary reports median, IQM and a 95 % bootstrap CI over seeds, as JSON and Markdown.
 """
 
 from __future__ import annotations
@@ -10,9 +10,8 @@ import time
 from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 
-import numpy as np
-
 from experiments.rundir import prepare_out_dir, write_json
+from experiments.stats import aggregate, cell
 
 TRAIN_METRICS = (
     "train_win_rate",
@@ -25,6 +24,8 @@ TRAIN_METRICS = (
 GEN_METRICS = (
     "zero_shot_win_rate",
     "median_episodes_to_solve",
+    "median_episodes_to_first_success",
+    "solved_within_budget",
     "final_win_rate",
     "median_path_ratio",
 )
@@ -58,58 +59,76 @@ def _one_seed(job: tuple[str, int, Path, bool, int]) -> dict:
     return row
 
 
-def _stat(values: list) -> str:
-    vals = [v for v in values if v is not None]
-    if not vals:
-        return "n/a"
-    med, lo, hi = np.median(vals), min(vals), max(vals)
-    missing = f" ({len(values) - len(vals)} n/a)" if len(vals) < len(values) else ""
-    return f"{med:.3g} [{lo:.3g}, {hi:.3g}]{missing}"
-
-
-def markdown(rows: list[dict]) -> str:
-    configs = list(dict.fromkeys(r["config"] for r in rows))
-    lines = [
-        "### Training (median [min, max] over seeds)",
-        "",
-        "| config | seeds | " + " | ".join(TRAIN_METRICS) + " |",
-        "|---" * (len(TRAIN_METRICS) + 2) + "|",
-    ]
-    for name in configs:
+def aggregates(rows: list[dict]) -> dict:
+    """Per config (and method): every metric's median, IQM and bootstrap CI over seeds."""
+    out: dict = {}
+    for name in dict.fromkeys(r["config"] for r in rows):
         sel = [r for r in rows if r["config"] == name]
-        cells = [_stat([r["train"][m] for r in sel]) for m in TRAIN_METRICS]
-        lines.append(f"| {name} | {len(sel)} | " + " | ".join(cells) + " |")
-    gen_rows = [r for r in rows if "generalize" in r]
-    if gen_rows:
+        entry = {"train": {m: aggregate([r["train"][m] for r in sel]) for m in TRAIN_METRICS}}
+        if "generalize" in sel[0]:
+            entry["generalize"] = {
+                method: {
+                    m: aggregate([r["generalize"][method][m] for r in sel]) for m in GEN_METRICS
+                }
+                for method in sel[0]["generalize"]
+            }
+            entry["uvfa_heldout_goal_mae_steps"] = aggregate(
+                [r["uvfa"]["heldout_goal_mae_steps"] for r in sel]
+            )
+        out[name] = entry
+    return out
+
+
+def markdown(stats: dict, seeds: int) -> str:
+    head = f"median · IQM [95 % bootstrap CI] over {seeds} seeds"
+    lines = [
+        f"### Training ({head})",
+        "",
+        "| config | " + " | ".join(TRAIN_METRICS) + " |",
+        "|---" * (len(TRAIN_METRICS) + 1) + "|",
+    ]
+    for name, entry in stats.items():
+        cells = [cell(entry["train"][m]) for m in TRAIN_METRICS]
+        lines.append(f"| {name} | " + " | ".join(cells) + " |")
+    gen = {name: e for name, e in stats.items() if "generalize" in e}
+    if gen:
         lines += [
             "",
-            "### Generalisation to unseen goals (median [min, max] over seeds)",
+            f"### Generalisation to unseen goals ({head})",
             "",
             "| config | method | " + " | ".join(GEN_METRICS) + " |",
             "|---" * (len(GEN_METRICS) + 2) + "|",
         ]
-        for name in dict.fromkeys(r["config"] for r in gen_rows):
-            sel = [r for r in gen_rows if r["config"] == name]
-            for method in sel[0]["generalize"]:
-                cells = [_stat([r["generalize"][method][m] for r in sel]) for m in GEN_METRICS]
+        for name, entry in gen.items():
+            for method, metrics in entry["generalize"].items():
+                cells = [cell(metrics[m]) for m in GEN_METRICS]
                 lines.append(f"| {name} | {method} | " + " | ".join(cells) + " |")
-        errors = {}
-        for r in gen_rows:
-            errors.setdefault(r["config"], []).append(r["uvfa"]["heldout_goal_mae_steps"])
-        summary = ", ".join(f"{name}: {np.median(v):.2f}" for name, v in errors.items())
-        lines += ["", f"UVFA held-out-goal error (steps, median over seeds): {summary}"]
+        errors = ", ".join(f"{n}: {cell(e['uvfa_heldout_goal_mae_steps'])}" for n, e in gen.items())
+        lines += ["", f"UVFA held-out-goal error (steps): {errors}"]
     return "\n".join(lines) + "\n"
 
 
-def run(out: Path, maze: str = "open", seeds: int = 5, budget: int = 100, workers: int = 2):
+STUDY_MAZES = ("open", "four_rooms")
+
+
+def run(
+    out: Path,
+    mazes: tuple[str, ...] = STUDY_MAZES,
+    seeds: int = 5,
+    budget: int = 100,
+    workers: int = 2,
+):
+    """Every maze's 4-goal (with the generalisation study) and 8-goal config, ``seeds`` each."""
     prepare_out_dir(out)
-    jobs = [(f"{maze}_4goals", s, out, True, budget) for s in range(seeds)]
-    jobs += [(f"{maze}_8goals", s, out, False, budget) for s in range(seeds)]
+    jobs = [(f"{m}_4goals", s, out, True, budget) for m in mazes for s in range(seeds)]
+    jobs += [(f"{m}_8goals", s, out, False, budget) for m in mazes for s in range(seeds)]
     started = time.perf_counter()
     with ProcessPoolExecutor(max_workers=workers) as pool:
         rows = list(pool.map(_one_seed, jobs))
-    table = markdown(rows)
-    write_json(out / "summary.json", {"rows": rows, "wall_clock_s": time.perf_counter() - started})
+    stats = aggregates(rows)
+    table = markdown(stats, seeds)
+    wall = time.perf_counter() - started
+    write_json(out / "summary.json", {"aggregates": stats, "rows": rows, "wall_clock_s": wall})
     (out / "summary.md").write_text(table)
     print(table)
     print(f"written {out / 'summary.md'} in {time.perf_counter() - started:.0f} s")

@@ -47,7 +47,17 @@ class GridConfig(TabularParams):
     train_goals: list[list[int]] = param([], "training goal cells R,C (empty: the maze's G cells)")
     seed: int = param(0, "seed of every random choice of the run", low=0, high=2**31 - 1)
     n_envs: int = param(32, "grid envs stepped together", low=1, high=65536)
-    steps: int = param(3000, "vector steps (env steps = steps x n_envs)", low=1)
+    steps: int = param(
+        0,
+        "vector steps at most (env steps = steps x n_envs); 0: from the maze, 100 per free "
+        "cell and at least 3000",
+        low=0,
+    )
+    solved_patience: int = param(
+        3,
+        "stop once this many evaluations in a row reach every training goal (0: all steps)",
+        low=0,
+    )
     max_episode_steps: int = param(
         0, "episode time limit (0: four times the longest shortest path)", low=0
     )
@@ -89,6 +99,10 @@ class GridConfig(TabularParams):
 
     def time_limit(self, spec: MazeSpec) -> int:
         return self.max_episode_steps or spec.default_time_limit()
+
+    def step_cap(self, spec: MazeSpec) -> int:
+        """The training budget: ``steps``, or one that grows with the maze."""
+        return self.steps or max(3000, 100 * spec.n_states)
 
 
 @dataclass

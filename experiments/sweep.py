@@ -1,7 +1,7 @@
 """``ihrl sweep CONFIG``: a neural config over seeds and methods, then held-out adaptation.
 
 Every (method, seed) is its own run directory; jobs run two at a time (one per core). The
-summary reports median [min, max] over seeds per method, as JSON and Markdown.
+summary reports median, IQM and a 95 % bootstrap CI over seeds per method, as JSON and Markdown.
 """
 
 from __future__ import annotations
@@ -10,8 +10,8 @@ import time
 from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 
-from experiments.reproduce import _stat
 from experiments.rundir import prepare_out_dir, write_json
+from experiments.stats import aggregate, cell
 
 METRICS = (
     "train_win_rate",
@@ -51,14 +51,15 @@ def _one_job(job: tuple[str, str, int, Path, int]) -> dict:
 
 def markdown(name: str, rows: list[dict], adapt_steps: int) -> str:
     lines = [
-        f"### {name} (median [min, max] over seeds; held-out after {adapt_steps} steps)",
+        f"### {name} (median · IQM [95 % bootstrap CI] over seeds; held-out after "
+        f"{adapt_steps} steps)",
         "",
         "| method | seeds | " + " | ".join(METRICS) + " |",
         "|---" * (len(METRICS) + 2) + "|",
     ]
     for method in dict.fromkeys(r["method"] for r in rows):
         sel = [r["summary"] for r in rows if r["method"] == method]
-        cells = [_stat([s[m] for s in sel]) for m in METRICS]
+        cells = [cell(aggregate([s[m] for s in sel])) for m in METRICS]
         lines.append(f"| {method} | {len(sel)} | " + " | ".join(cells) + " |")
     return "\n".join(lines) + "\n"
 

@@ -105,9 +105,22 @@ class GridTraining:
         self.runner.load_state(state["runner"])
 
     # ----------------------------------------------------------------- schedule
+    @property
+    def step_cap(self) -> int:
+        return self.config.step_cap(self.spec)
+
+    @property
+    def finished(self) -> bool:
+        """At the step cap, or solved: every training goal reached at the last
+        ``solved_patience`` evaluations in a row."""
+        k = self.config.solved_patience
+        recent = self.history[-k:] if k else []
+        solved = len(recent) == k > 0 and all(row["win_rate"] == 1.0 for row in recent)
+        return solved or self.iteration >= self.step_cap
+
     def epsilon(self) -> float:
         c = self.config
-        frac = min(1.0, self.iteration / max(1.0, c.eps_decay_fraction * c.steps))
+        frac = min(1.0, self.iteration / max(1.0, c.eps_decay_fraction * self.step_cap))
         return c.eps_start + frac * (c.eps_end - c.eps_start)
 
     def train_iteration(self) -> None:
@@ -196,21 +209,22 @@ def run(
     progress: bool = True,
     stop_at: int | None = None,
 ) -> dict | None:
-    """Train to ``config.steps``, evaluating and checkpointing every ``eval_every`` steps.
+    """Train until solved or at the step cap, evaluating and checkpointing every
+    ``eval_every`` steps.
 
     ``stop_at`` ends the call early after a checkpoint (as an interruption would).
     """
     config = training.config
     bar = tqdm(
-        total=config.steps,
+        total=training.step_cap,
         initial=training.iteration,
         disable=not progress,
         desc=f"train grid {training.spec.name}",
         unit="step",
     )
-    while training.iteration < config.steps:
+    while not training.finished:
         started = time.perf_counter()
-        for _ in range(min(config.eval_every, config.steps - training.iteration)):
+        for _ in range(min(config.eval_every, training.step_cap - training.iteration)):
             training.train_iteration()
         training.wall_clock_s += time.perf_counter() - started
         row = training.evaluate()
@@ -219,7 +233,7 @@ def run(
         checkpoint.save(run_dir, KIND, training.state())
         bar.update(row["iteration"] - bar.n)
         bar.set_postfix(win=f"{row['win_rate']:.2f}", mi=f"{row['mutual_information_nats']:.2f}")
-        if stop_at is not None and training.iteration >= stop_at < config.steps:
+        if stop_at is not None and training.iteration >= stop_at and not training.finished:
             bar.close()
             return None
     bar.close()
@@ -245,10 +259,10 @@ def load_run(run_dir: Path) -> GridTraining:
 def resume_finished(run_dir: Path) -> GridTraining:
     """A finished run's trained state (for evaluation, generalisation, recording)."""
     training = load_run(run_dir)
-    if training.iteration < training.config.steps:
+    if not training.finished:
         raise ConfigError(
             f"run {str(run_dir)!r} stopped at step {training.iteration} of "
-            f"{training.config.steps}; finish it with: ihrl train grid --resume {run_dir}"
+            f"{training.step_cap}; finish it with: ihrl train grid --resume {run_dir}"
         )
     return training
 

@@ -4,7 +4,7 @@ import numpy as np
 
 from envs.maze import load_maze
 from experiments.cli import main
-from uvfa.factorization import fit_uvfa, masked_als, seeded_q, steps_to_go
+from uvfa.factorization import fit_uvfa, leave_one_goal_out, masked_als, seeded_q, steps_to_go
 
 
 def test_masked_als_completes_a_low_rank_table():
@@ -115,3 +115,22 @@ def test_scratch_starts_like_the_hierarchys_worker_and_scratch_zero_from_zero():
     assert (fair.worker_q == 1.0).all() and params.codes == 1
     zero, _ = method_agent("scratch_zero", training, unseen, None)
     assert (zero.worker_q == 0.0).all()
+
+
+def test_uvfa_does_not_leak_held_out_values():
+    spec = load_maze("four_rooms")
+    train = np.array([spec.index(g) for g in spec.goals])
+    distances = spec.distances[:, train].astype(float)
+    mask = distances > 0
+    coords = np.array(spec.free_cells, float) / max(spec.shape)
+    # the unobserved entries never reach the model
+    noisy = distances.copy()
+    noisy[~mask] = np.random.default_rng(0).normal(50, 10, size=(~mask).sum())
+    a, b = fit_uvfa(distances, mask, train, coords), fit_uvfa(noisy, mask, train, coords)
+    np.testing.assert_array_equal(a.predict(train), b.predict(train))
+    # a left-out goal's own column never reaches the features it is predicted from
+    perturbed = distances.copy()
+    perturbed[:, 0] += np.random.default_rng(1).normal(0, 5, size=len(perturbed))
+    phi_a, _ = leave_one_goal_out(distances, mask, train, coords, 3, 0)
+    phi_b, _ = leave_one_goal_out(perturbed, mask, train, coords, 3, 0)
+    np.testing.assert_array_equal(phi_a, phi_b)

@@ -101,29 +101,49 @@ FEATURE_SETS = ("embedding", "coordinates", "embedding+coordinates")
 RIDGES = (1e-3, 1e-1, 1e1)
 
 
+def state_embedding(distances: np.ndarray, mask: np.ndarray, rank: int) -> np.ndarray:
+    """phi(s): the completed table's state factors, scaled by each factor's goal weight. Every
+    cell gets one, so an unseen goal cell has features that know the walls."""
+    u, v = masked_als(distances, mask, rank)
+    return u * np.linalg.norm(v, axis=0)
+
+
+def leave_one_goal_out(
+    distances, mask, goal_ids, coords, rank: int, j: int
+) -> tuple[np.ndarray, np.ndarray]:
+    """Features refitted without training goal j's column, so nothing of j's values reaches
+    the features or the map it is predicted with; returns (features, kept columns)."""
+    keep = np.arange(len(goal_ids)) != j
+    phi = state_embedding(distances[:, keep], mask[:, keep], min(rank, int(keep.sum())))
+    return phi, keep
+
+
 def fit_uvfa(
     distances: np.ndarray, mask: np.ndarray, goal_ids: np.ndarray, coords: np.ndarray, seed=0
 ) -> UVFAModel:
-    """``distances``: (S, G_train) steps-to-go, observed where ``mask``."""
+    """``distances``: (S, G_train) steps-to-go, observed where ``mask``. Feature set and ridge
+    are chosen by leave-one-training-goal-out error, each fold with its own factorisation."""
     max_rank = min(len(goal_ids), 8)
     rank, rank_errors = choose_rank(distances, mask, max_rank, seed)
     u, v = masked_als(distances, mask, rank)
     reconstruction = float(np.abs((u @ v.T - distances)[mask]).mean())
-    phi = u * np.linalg.norm(v, axis=0)  # scale the embedding by each factor's goal weight
+    folds = [
+        leave_one_goal_out(distances, mask, goal_ids, coords, rank, j) for j in range(len(goal_ids))
+    ]
     best = None
     for feature_set in FEATURE_SETS:
-        h = _features(phi, coords, feature_set)
         for ridge in RIDGES:
             errs = []
-            for j in range(len(goal_ids)):
-                keep = np.arange(len(goal_ids)) != j
+            for j, (phi, keep) in enumerate(folds):
+                h = _features(phi, coords, feature_set)
                 w = _fit_bilinear(h, goal_ids[keep], distances[:, keep], mask[:, keep], ridge)
                 pred = h @ w @ h[goal_ids[j]]
                 errs.append(np.abs(pred - distances[:, j])[mask[:, j]].mean())
             score = float(np.mean(errs))
             if best is None or score < best[0]:
-                best = (score, feature_set, ridge, h)
-    score, feature_set, ridge, h = best
+                best = (score, feature_set, ridge)
+    score, feature_set, ridge = best
+    h = _features(state_embedding(distances, mask, rank), coords, feature_set)
     weights = _fit_bilinear(h, goal_ids, distances, mask, ridge)
     return UVFAModel(h, weights, rank, feature_set, ridge, rank_errors, reconstruction, score)
 
