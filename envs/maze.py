@@ -92,9 +92,11 @@ class MazeSpec:
     def from_file(cls, path: str | Path) -> MazeSpec:
         path = Path(path)
         try:
-            text = path.read_text()
+            text = path.read_text(encoding="utf-8-sig")  # a BOM is not part of the maze
         except OSError as exc:
             raise MazeError(f"cannot read maze file {str(path)!r}: {exc.strerror}") from None
+        except UnicodeDecodeError:
+            raise MazeError(f"maze file {str(path)!r} is not text; write it with # . S G") from None
         return cls.from_text(text, name=path.stem)
 
     @classmethod

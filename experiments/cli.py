@@ -9,6 +9,7 @@ from pathlib import Path
 from envs.maze import MazeError, builtin_names, load_maze
 from experiments.commands import add_commands, command_parser
 from experiments.config import ConfigError
+from experiments.rundir import NonFiniteError
 
 USAGE_ERRORS = (MazeError, ConfigError)
 
@@ -58,6 +59,7 @@ def build_parser() -> argparse.ArgumentParser:
     parser = OneLineErrors(
         prog="ihrl", description="Interpretable hierarchical reinforcement learning."
     )
+    parser.add_argument("--debug", action="store_true", help="show tracebacks of failures")
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
 
     mazes = command_parser(sub, "mazes", "list and print the built-in maze layouts")
@@ -86,6 +88,9 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv: list[str] | None = None) -> int:
+    """Exit codes: 0 done, 2 bad input (nothing written), 3 training diverged (NaN / inf; the
+    last good checkpoint kept), 1 the environment failed (a full disk, a killed worker) or an
+    internal error; each is one line on stderr (``--debug`` shows the traceback instead)."""
     parser = build_parser()
     try:
         args = parser.parse_args(argv)
@@ -94,9 +99,24 @@ def main(argv: list[str] | None = None) -> int:
     try:
         args.func(args)
     except USAGE_ERRORS as exc:
-        print(f"ihrl: error: {exc}", file=sys.stderr)
-        return 2
+        return fail(f"{exc}", 2)
+    except NonFiniteError as exc:
+        return fail(f"{exc}", 3)
+    except OSError as exc:
+        if args.debug:
+            raise
+        where = f" ({exc.filename})" if exc.filename else ""
+        return fail(f"{exc.strerror or exc}{where}", 1)
+    except Exception as exc:  # a bug: one line, the traceback with --debug
+        if args.debug:
+            raise
+        return fail(f"internal error {type(exc).__name__}: {exc}; rerun with --debug", 1)
     return 0
+
+
+def fail(message: str, code: int) -> int:
+    print(f"ihrl: error: {message.splitlines()[0] if message else ''}", file=sys.stderr)
+    return code
 
 
 if __name__ == "__main__":

@@ -3,11 +3,12 @@
 from __future__ import annotations
 
 import argparse
+import dataclasses
 from pathlib import Path
 
 from experiments.artifacts import write_artifacts
-from experiments.config import add_config_args, build_config
-from experiments.rundir import format_summary
+from experiments.config import ConfigError, add_config_args, build_config
+from experiments.rundir import check_fresh_out, format_summary, read_config
 from experiments.settings import (
     AdaptConfig,
     GeneralizeConfig,
@@ -31,9 +32,10 @@ def cmd_train(args: argparse.Namespace) -> None:
     ``--resume``; the trainer module is imported only then."""
     grid = args.target == "grid"
     if args.resume:
-        trainer = import_trainer(grid)
         run_dir = Path(args.resume)
-        training = trainer.resume(run_dir)
+        steps = check_resume(args, run_dir, GridConfig if grid else NeuralConfig)
+        trainer = import_trainer(grid)
+        training = trainer.resume(run_dir, steps)
     else:
         if grid:
             config = build_config(GridConfig, config_path(args.config), args)
@@ -45,9 +47,10 @@ def cmd_train(args: argparse.Namespace) -> None:
             config = build_config(NeuralConfig, path, args, fixed={"world": world})
             check_maze_goals(config.world_settings())  # before torch, SB3 and MuJoCo load
             default_out = f"runs/{args.target}-{config.method}-s{config.seed}"
-        trainer = import_trainer(grid)
         run_dir = Path(args.out or default_out)
-        training = trainer.start(config, run_dir)
+        check_fresh_out(run_dir, args.overwrite)  # before the heavy imports, nothing written
+        trainer = import_trainer(grid)
+        training = trainer.start(config, run_dir, args.overwrite)
     try:
         summary = trainer.run(training, run_dir, progress=not args.no_progress)
         write_artifacts(training, summary, run_dir)
@@ -56,6 +59,34 @@ def cmd_train(args: argparse.Namespace) -> None:
             f"interrupted; resume with: ihrl train {args.target} --resume {run_dir}"
         ) from None
     print(format_summary(summary, run_dir))
+
+
+def check_resume(args: argparse.Namespace, run_dir: Path, cls: type) -> int | None:
+    """``--resume`` continues a run as it was configured: a flag that would change it is an
+    error, except ``--steps N`` (a new total). The run must be of this command's world."""
+    changed = [f.name for f in dataclasses.fields(cls) if getattr(args, f.name, None) is not None]
+    changed += [name for name in ("config", "out") if getattr(args, name)]
+    changed += ["overwrite"] if args.overwrite else []
+    changed = [name for name in changed if name != "steps"]
+    if changed:
+        flag = "--" + changed[0].replace("_", "-")
+        raise ConfigError(
+            f"--resume continues {str(run_dir)!r} as it was configured; {flag} would change "
+            "it: drop the flag, or start a new run with --out"
+        )
+    kind = "grid" if cls is GridConfig else "neural"
+    saved = read_config(run_dir, kind)
+    world = "grid" if kind == "grid" else NEURAL_WORLDS[args.target][0]
+    if kind == "neural" and saved.get("world") != world:
+        command = next((k for k, (w, _) in NEURAL_WORLDS.items() if w == saved.get("world")), "?")
+        raise ConfigError(
+            f"{str(run_dir)!r} is a {saved.get('world')} run; resume it with: "
+            f"ihrl train {command} --resume {run_dir}"
+        )
+    steps = getattr(args, "steps", None)
+    if steps is not None and steps < int(saved.get("steps") or 0):
+        raise ConfigError(f"--steps {steps} is below the run's {saved['steps']}; give a new total")
+    return steps
 
 
 def import_trainer(grid: bool):
@@ -150,6 +181,11 @@ def add_run_args(parser: argparse.ArgumentParser, config_help: str, out_help: st
     parser.add_argument("--out", help=out_help)
     parser.add_argument(
         "--resume", metavar="DIR", help="continue the run in DIR from its checkpoint"
+    )
+    parser.add_argument(
+        "--overwrite",
+        action="store_true",
+        help="clear an existing run directory at --out first (never a folder without a run)",
     )
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
 

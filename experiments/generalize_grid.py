@@ -145,24 +145,28 @@ def adapt(
     start = spec.index(spec.starts[0])
     optimal = spec.distances[start, unseen]
 
-    def evaluate(seed: int):
+    def evaluate(seed: int, draws: int = 1):
+        """``draws`` greedy episodes per goal, all in one batch: (draws, goals) outcomes."""
         evals = greedy_episodes(
             agent,
             spec,
-            unseen,
+            np.tile(unseen, draws),
             params,
             None,
             limit,
-            copy_of_env=copies,
-            starts=np.full(len(unseen), start),
+            copy_of_env=np.tile(copies, draws),
+            starts=np.full(draws * len(unseen), start),
             seed=seed,
         )
-        return np.array([ep.success for ep in evals]), np.array([ep.length for ep in evals])
+        shape = (draws, len(unseen))
+        success = np.array([ep.success for ep in evals]).reshape(shape)
+        return success, np.array([ep.length for ep in evals]).reshape(shape)
 
     # zero-shot: the expected greedy success over the tie-breaking randomness
-    zero_shot = np.mean([evaluate(draw)[0] for draw in range(gen.zero_shot_draws)], axis=0)
+    draws, lengths = evaluate(config.seed, gen.zero_shot_draws)
+    zero_shot, lengths = draws.mean(axis=0), lengths[0]
     success = np.zeros((gen.budget + 1, len(unseen)), dtype=bool)
-    success[0], lengths = evaluate(config.seed)
+    success[0] = draws[0]
     win_curve, path_curve = [], []
     for episode in range(gen.budget + 1):
         if episode > 0:  # one adaptation episode for every goal
@@ -174,7 +178,7 @@ def adapt(
                 )
                 active &= ~done
             runner.update_master()
-            success[episode], lengths = evaluate(config.seed + episode)
+            (success[episode],), (lengths,) = evaluate(config.seed + episode)
         ok = success[episode]
         win_curve.append(float(ok.mean()))
         path_curve.append(float(np.median(lengths[ok] / optimal[ok])) if ok.any() else None)

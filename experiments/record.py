@@ -32,7 +32,7 @@ from agents.episode import TERMS
 from experiments.config import ConfigError
 from experiments.episodes import RecordedEpisode, neural_recorded, tabular_recorded
 from experiments.plots import code_colours
-from experiments.rundir import run_kind
+from experiments.rundir import run_kind, user_mode
 
 
 @dataclass
@@ -264,6 +264,7 @@ def save_training_recording(training, run_dir: Path) -> Path:
     path = run_dir / "training.rrd"
     picture = picture_of(training)
     write_training_recording(path, picture, training.snapshots, training.config.codes)
+    os.chmod(path, user_mode())
     return path
 
 
@@ -290,8 +291,12 @@ def record(run_dir: Path, out: Path | None, episodes: int, spawn: bool, seed: in
     run_dir = Path(run_dir)
     kind = run_kind(run_dir)  # checked before anything is written
     out = Path(out) if out else run_dir / "trajectories.rrd"
-    if out.suffix != ".rrd":
-        raise ConfigError(f"output {str(out)!r} must end in .rrd")
+    if out.suffix != ".rrd" or out.is_dir():
+        raise ConfigError(f"--out {str(out)!r} must be a file name ending in .rrd")
+    if kind == "grid":  # the run is loaded (and checked) before anything is written
+        picture, eps, n_codes = grid_episodes(run_dir, episodes, seed)
+    else:
+        picture, eps, n_codes = neural_episodes(run_dir, episodes)
     try:
         out.parent.mkdir(parents=True, exist_ok=True)
         fd, tmp_name = tempfile.mkstemp(dir=out.parent, prefix=f".{out.stem}.", suffix=".rrd")
@@ -300,11 +305,8 @@ def record(run_dir: Path, out: Path | None, episodes: int, spawn: bool, seed: in
         raise ConfigError(f"cannot write {str(out)!r}: {exc.strerror}") from None
     tmp = Path(tmp_name)
     try:
-        if kind == "grid":
-            picture, eps, n_codes = grid_episodes(run_dir, episodes, seed)
-        else:
-            picture, eps, n_codes = neural_episodes(run_dir, episodes)
         write_recording(tmp, picture, eps, n_codes)
+        os.chmod(tmp, user_mode())  # mkstemp makes it 0600; recordings are shared
         os.replace(tmp, out)
     finally:
         tmp.unlink(missing_ok=True)

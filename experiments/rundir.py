@@ -5,10 +5,11 @@ from __future__ import annotations
 import dataclasses
 import json
 import os
-import tempfile
+import shutil
 from pathlib import Path
 from typing import Any
 
+from experiments.checkpoint import FORMAT_VERSION, fsync_dir
 from experiments.config import ConfigError
 
 MANIFEST = "manifest.json"
@@ -24,17 +25,34 @@ def package_version() -> str:
         return "unknown"
 
 
+class NonFiniteError(RuntimeError):
+    """Training produced NaN or infinity; the run stops with the last good checkpoint kept."""
+
+
+def user_mode() -> int:
+    """The permission bits a new file gets under the user's umask."""
+    mask = os.umask(0)
+    os.umask(mask)
+    return 0o666 & ~mask
+
+
 def atomic_write_bytes(path: Path, data: bytes) -> None:
-    """Write to a temporary sibling, then rename: an interrupted write leaves the old file."""
+    """Write a temporary sibling (one fixed name, so a killed write leaves nothing that piles
+    up), flush and fsync it, rename it over ``path``, fsync the directory: a crash leaves the
+    old file or the new one, never half of one. Created with the user's umask."""
     path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.")
+    tmp = path.with_name(f".{path.name}.tmp")
     try:
+        fd = os.open(tmp, os.O_WRONLY | os.O_CREAT | os.O_TRUNC, 0o666)
         with os.fdopen(fd, "wb") as f:
             f.write(data)
+            f.flush()
+            os.fsync(f.fileno())
         os.replace(tmp, path)
     except BaseException:
-        Path(tmp).unlink(missing_ok=True)
+        tmp.unlink(missing_ok=True)
         raise
+    fsync_dir(path.parent)
 
 
 def write_json(path: Path, data: Any) -> None:
@@ -51,6 +69,8 @@ def read_json(path: Path) -> Any:
 def append_jsonl(path: Path, row: dict) -> None:
     with path.open("a") as f:
         f.write(json.dumps(row, default=_jsonable) + "\n")
+        f.flush()
+        os.fsync(f.fileno())
 
 
 def _jsonable(value: Any) -> Any:
@@ -59,13 +79,65 @@ def _jsonable(value: Any) -> Any:
     raise TypeError(f"not JSON serialisable: {type(value).__name__}")
 
 
-def begin_run(out: Path, config, kind: str) -> None:
-    """A fresh run directory holding the manifest and the resolved config (called after
-    validation)."""
-    from experiments.checkpoint import FORMAT_VERSION
+LOCK = "run.lock"
+_held_locks: dict[Path, Any] = {}  # run directory -> open lock file, for the process' lifetime
 
+
+def lock_run(run_dir: Path) -> None:
+    """Hold ``run.lock`` (an flock, released when the process ends, however it ends) for as
+    long as this process writes the run; a second writer gets a one-line error naming the
+    holder's pid."""
+    import fcntl
+
+    run_dir = Path(run_dir).resolve()
+    if run_dir in _held_locks:
+        return
+    f = open(run_dir / LOCK, "a+")  # noqa: SIM115 (kept open: the lock lives with the file)
+    try:
+        fcntl.flock(f, fcntl.LOCK_EX | fcntl.LOCK_NB)
+    except BlockingIOError:
+        f.seek(0)
+        holder = f.read().strip() or "another process"
+        f.close()
+        raise ConfigError(f"run directory {str(run_dir)!r} is in use by pid {holder}") from None
+    f.seek(0)
+    f.truncate()
+    f.write(f"{os.getpid()}\n")
+    f.flush()
+    _held_locks[run_dir] = f
+
+
+def check_fresh_out(out: Path, overwrite: bool = False) -> None:
+    """A new run needs an empty or absent ``out``: a non-empty one is refused unless
+    ``overwrite`` and it is an ihrl run directory (a user's own folder is never cleared)."""
+    out = Path(out)
+    if not out.exists():
+        return
+    if not out.is_dir():
+        raise ConfigError(f"--out {str(out)!r} is a file; give a directory")
+    if not any(out.iterdir()):
+        return
+    if not overwrite:
+        raise ConfigError(
+            f"--out {str(out)!r} is not empty; continue that run with --resume {out}, "
+            "replace it with --overwrite, or choose another --out"
+        )
+    if not (out / MANIFEST).is_file():
+        raise ConfigError(
+            f"--out {str(out)!r} holds files but no ihrl run ({MANIFEST}); --overwrite only "
+            "clears run directories: choose another --out"
+        )
+
+
+def begin_run(out: Path, config, kind: str, overwrite: bool = False) -> None:
+    """A fresh run directory holding the manifest and the resolved config (called after
+    validation): locked, then cleared if ``overwrite`` allows it, then written."""
+    check_fresh_out(out, overwrite)
     prepare_out_dir(out)
-    (out / "metrics.jsonl").unlink(missing_ok=True)
+    lock_run(out)
+    for entry in out.iterdir():
+        if entry.name != LOCK:
+            shutil.rmtree(entry) if entry.is_dir() else entry.unlink()
     manifest = {"kind": kind, "format_version": FORMAT_VERSION, "ihrl": package_version()}
     write_json(out / MANIFEST, manifest)
     write_json(out / "config.json", dataclasses.asdict(config))
@@ -73,8 +145,6 @@ def begin_run(out: Path, config, kind: str) -> None:
 
 def run_kind(run_dir: Path) -> str:
     """``"grid"`` or ``"neural"``, from the run's manifest; anything else is a one-line error."""
-    from experiments.checkpoint import FORMAT_VERSION
-
     run_dir = Path(run_dir)
     if not run_dir.is_dir():
         raise ConfigError(f"{str(run_dir)!r} is not a run directory; pass the --out of a run")

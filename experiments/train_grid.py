@@ -6,6 +6,7 @@ The loop is CleanRL-plain: step the batched envs, learn online, evaluate greedil
 
 from __future__ import annotations
 
+import dataclasses
 import time
 from pathlib import Path
 
@@ -20,7 +21,15 @@ from agents.tabular import HierarchyRunner, TabularHierarchy, greedy_episodes
 from envs.grid import BatchedGridMaze
 from experiments import checkpoint, rundir
 from experiments.config import ConfigError, from_dict
-from experiments.rundir import append_jsonl, begin_run, read_config, rewrite_metrics
+from experiments.rundir import (
+    NonFiniteError,
+    append_jsonl,
+    begin_run,
+    lock_run,
+    read_config,
+    rewrite_metrics,
+    write_json,
+)
 from experiments.settings import GridConfig
 
 KIND = "grid"
@@ -130,6 +139,18 @@ class GridTraining:
         self._window_returns.extend(ep.returns for ep in self.runner.take_episodes())
         self.iteration += 1
 
+    def check_finite(self, run_dir: Path) -> None:
+        """Stop on the first NaN / infinity, before it reaches a checkpoint or a metric."""
+        tables = {**self.agent.state(), **dict(self.posterior.named_parameters())}
+        for name, table in tables.items():
+            if not np.isfinite(
+                np.asarray(table.detach() if hasattr(table, "detach") else table)
+            ).all():
+                raise NonFiniteError(
+                    f"{name} is not finite at step {self.iteration}; the last good checkpoint "
+                    f"in {str(run_dir)!r} is kept (lower the learning rates or rewards)"
+                )
+
     # ----------------------------------------------------------------- evaluation
     def greedy(self):
         """One greedy episode per training goal from the maze's start."""
@@ -227,6 +248,7 @@ def run(
         for _ in range(min(config.eval_every, training.step_cap - training.iteration)):
             training.train_iteration()
         training.wall_clock_s += time.perf_counter() - started
+        training.check_finite(run_dir)
         row = training.evaluate()
         training.history.append(row)
         append_jsonl(run_dir / "metrics.jsonl", row)
@@ -240,16 +262,16 @@ def run(
     return rundir.write_summary(training, run_dir)
 
 
-def start(config: GridConfig, out: Path) -> GridTraining:
+def start(config: GridConfig, out: Path, overwrite: bool = False) -> GridTraining:
     """Validate everything first, then create the run directory (nothing half-written)."""
     training = GridTraining(config)
-    begin_run(out, config, KIND)
+    begin_run(out, config, KIND, overwrite)
     return training
 
 
-def load_run(run_dir: Path) -> GridTraining:
+def load_run(run_dir: Path, overrides: dict | None = None) -> GridTraining:
     """Rebuild the run from its ``config.json``, then load its newest checkpoint (data only)."""
-    config = from_dict(GridConfig, read_config(run_dir, KIND))
+    config = from_dict(GridConfig, {**read_config(run_dir, KIND), **(overrides or {})})
     state, _ = checkpoint.load(run_dir, KIND)
     training = GridTraining(config)
     training.load_state(state)
@@ -267,8 +289,11 @@ def resume_finished(run_dir: Path) -> GridTraining:
     return training
 
 
-def resume(run_dir: Path) -> GridTraining:
+def resume(run_dir: Path, steps: int | None = None) -> GridTraining:
     """Load the last checkpoint; metrics rows logged after it are dropped (they are redone)."""
-    training = load_run(run_dir)
+    training = load_run(run_dir, {"steps": steps} if steps else None)  # checked, then locked
+    lock_run(run_dir)
+    if steps:
+        write_json(Path(run_dir) / "config.json", dataclasses.asdict(training.config))
     rewrite_metrics(run_dir, training.history)
     return training

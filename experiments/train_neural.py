@@ -10,6 +10,7 @@ budget and seed instead.
 
 from __future__ import annotations
 
+import dataclasses
 import time
 from pathlib import Path
 from typing import Any
@@ -37,7 +38,15 @@ from agents.sb3 import (
 from envs.goal_env import MultiGoalEnv, StepCost
 from experiments import checkpoint, evaluate_neural, rundir
 from experiments.config import ConfigError, from_dict
-from experiments.rundir import append_jsonl, begin_run, read_config, rewrite_metrics
+from experiments.rundir import (
+    NonFiniteError,
+    append_jsonl,
+    begin_run,
+    lock_run,
+    read_config,
+    rewrite_metrics,
+    write_json,
+)
 from experiments.settings import NeuralConfig
 from experiments.worlds import make_world
 
@@ -184,6 +193,19 @@ class NeuralTraining:
                 ep.returns["posterior"] = float(bonus.sum())
                 self._episodes.append(ep)
 
+    def check_finite(self, run_dir: Path) -> None:
+        """Stop on the first NaN / infinity, before it reaches a checkpoint or a metric."""
+        nets = {"worker": self.model.policy, "master": self.hierarchy.master}
+        nets["posterior"] = self.hierarchy.posterior
+        for net_name, net in nets.items():
+            for name, value in net.named_parameters():
+                if not torch.isfinite(value).all():
+                    raise NonFiniteError(
+                        f"{net_name} parameter {name} is not finite at step {self.env_steps}; "
+                        f"the last good checkpoint in {str(run_dir)!r} is kept (lower "
+                        "learning_rate)"
+                    )
+
     # ----------------------------------------------------------------- checkpoints
     def state(self) -> dict:
         return {
@@ -238,6 +260,7 @@ def run(
             nonlocal started
             training.collect_episodes()
             training.wall_clock_s += time.perf_counter() - started
+            training.check_finite(run_dir)
             row = training.evaluate()
             training.history.append(row)
             append_jsonl(run_dir / "metrics.jsonl", row)
@@ -256,10 +279,10 @@ def run(
     return rundir.write_summary(training, run_dir)
 
 
-def start(config: NeuralConfig, out: Path) -> NeuralTraining:
+def start(config: NeuralConfig, out: Path, overwrite: bool = False) -> NeuralTraining:
     """Validate everything first, then create the run directory (nothing half-written)."""
     training = NeuralTraining(config)
-    begin_run(out, config, KIND)
+    begin_run(out, config, KIND, overwrite)
     return training
 
 
@@ -273,8 +296,11 @@ def load_run(run_dir: Path, overrides: dict | None = None) -> NeuralTraining:
     return training
 
 
-def resume(run_dir: Path) -> NeuralTraining:
+def resume(run_dir: Path, steps: int | None = None) -> NeuralTraining:
     """Continue from the last checkpoint; metrics rows logged after it are redone."""
-    training = load_run(run_dir)
+    training = load_run(run_dir, {"steps": steps} if steps else None)  # checked, then locked
+    lock_run(run_dir)
+    if steps:
+        write_json(Path(run_dir) / "config.json", dataclasses.asdict(training.config))
     rewrite_metrics(run_dir, training.history)
     return training
