@@ -34,9 +34,13 @@ class TabularHierarchy:
         master_init: float = 0.0,
         worker_init: float = 0.0,
         copies: int = 1,
+        switch_cost: float = 0.0,
     ) -> None:
         self.n_codes = n_codes
         self.master_q = np.full((copies, n_states, n_goals, n_codes + 1, n_codes), master_init)
+        # optimism that knows the planner's certain penalty: an untried switch promises the
+        # best return minus lambda, so keeping the followed code wins among untried choices
+        self.master_q[..., :n_codes, :] -= switch_cost * (1.0 - np.eye(n_codes))
         self.worker_q = np.full((copies, n_states, n_codes, n_actions), worker_init)
         self.worker_visits = np.zeros((copies, n_states, n_codes, n_actions), dtype=np.int64)
         self.seen_next = np.full((n_states, n_actions), -1, dtype=np.int64)

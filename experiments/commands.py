@@ -120,6 +120,7 @@ def cmd_sweep(args: argparse.Namespace) -> None:
         seeds=args.seeds,
         methods=tuple(args.methods),
         adapt_steps=args.adapt_steps,
+        results=args.results,
     )
 
 
@@ -155,7 +156,13 @@ def cmd_reproduce(args: argparse.Namespace) -> None:
         load_maze(maze)
         config_path(f"{maze}_4goals")
         config_path(f"{maze}_8goals")
-    reproduce.run(Path(args.out), mazes=tuple(args.mazes), seeds=args.seeds, budget=args.budget)
+    reproduce.run(
+        Path(args.out),
+        mazes=tuple(args.mazes),
+        seeds=args.seeds,
+        budget=args.budget,
+        results=args.results,
+    )
 
 
 class DefaultsFormatter(argparse.ArgumentDefaultsHelpFormatter):
@@ -248,6 +255,7 @@ def add_study_commands(sub: argparse._SubParsersAction) -> None:
     )
     sw.add_argument("--adapt-steps", type=int, default=10_000, help="0: no adaptation")
     sw.add_argument("--out", help="output directory (default: runs/sweep-CONFIG)")
+    sw.add_argument("--results", metavar="FILE.json", help="also write the summary here (+ .md)")
     sw.set_defaults(func=cmd_sweep)
 
     rep = command_parser(
@@ -262,4 +270,5 @@ def add_study_commands(sub: argparse._SubParsersAction) -> None:
     rep.add_argument("--seeds", type=int, default=5, help="seeds per config (0, 1, ...)")
     rep.add_argument("--budget", type=int, default=100, help="adaptation episodes per unseen goal")
     rep.add_argument("--out", default="runs/reproduce", help="output directory")
+    rep.add_argument("--results", metavar="FILE.json", help="also write the summary here (+ .md)")
     rep.set_defaults(func=cmd_reproduce)

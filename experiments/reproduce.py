@@ -10,7 +10,7 @@ import time
 from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 
-from experiments.rundir import prepare_out_dir, write_json
+from experiments.rundir import prepare_out_dir, write_results
 from experiments.stats import aggregate, cell
 
 TRAIN_METRICS = (
@@ -44,7 +44,7 @@ def _one_seed(job: tuple[str, int, Path, bool, int]) -> dict:
     config = build_config(GridConfig, config_path(name), None)
     config.seed = seed
     run_dir = out / name / f"seed{seed}"
-    training = train_grid.start(config, run_dir)
+    training = train_grid.start(config, run_dir, overwrite=True)  # the study rebuilds its runs
     summary = train_grid.run(training, run_dir, progress=False)
     write_artifacts(training, summary, run_dir)
     summary["mi_over_log_k"] = summary["mutual_information_nats"] / max(
@@ -117,6 +117,7 @@ def run(
     seeds: int = 5,
     budget: int = 100,
     workers: int = 2,
+    results: Path | None = None,
 ):
     """Every maze's 4-goal (with the generalisation study) and 8-goal config, ``seeds`` each."""
     prepare_out_dir(out)
@@ -128,8 +129,8 @@ def run(
     stats = aggregates(rows)
     table = markdown(stats, seeds)
     wall = time.perf_counter() - started
-    write_json(out / "summary.json", {"aggregates": stats, "rows": rows, "wall_clock_s": wall})
-    (out / "summary.md").write_text(table)
+    summary = {"aggregates": stats, "rows": rows, "wall_clock_s": wall}
+    write_results(out, results, summary, table)
     print(table)
     print(f"written {out / 'summary.md'} in {time.perf_counter() - started:.0f} s")
     return rows

@@ -200,6 +200,14 @@ SUMMARY_KEYS = (  # what a finished run prints, where its summary has it
 )
 
 
+def write_results(out: Path, results: Path | None, summary: dict, table: str) -> None:
+    """A study's ``summary.json`` / ``summary.md`` in ``out``, and, with ``results``, a copy
+    at ``results`` (``.json``, and the table next to it as ``.md``) to commit."""
+    for path in [out / "summary.json", *([Path(results)] if results else [])]:
+        write_json(path, summary)
+        atomic_write_bytes(path.with_suffix(".md"), table.encode())
+
+
 def format_summary(summary: dict, run_dir: Path) -> str:
     lines = [f"{k:<30}{summary[k]}" for k in SUMMARY_KEYS if k in summary]
     return "\n".join([*lines, f"run directory: {run_dir}"])

@@ -10,7 +10,7 @@ import time
 from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 
-from experiments.rundir import prepare_out_dir, write_json
+from experiments.rundir import prepare_out_dir, write_results
 from experiments.stats import aggregate, cell
 
 METRICS = (
@@ -34,7 +34,7 @@ def _one_job(job: tuple[str, str, int, Path, int]) -> dict:
     config = build_config(NeuralConfig, config_path(name), None)
     config.method, config.seed = method, seed
     run_dir = out / method / f"seed{seed}"
-    training = train_neural.start(config, run_dir)
+    training = train_neural.start(config, run_dir, overwrite=True)  # the study rebuilds its runs
     summary = train_neural.run(training, run_dir, progress=False)
     write_artifacts(training, summary, run_dir)
     mi = summary["mutual_information_nats"]
@@ -71,6 +71,7 @@ def run(
     methods: tuple[str, ...] = ("ihrl", "flat_her"),
     adapt_steps: int = 10_000,
     workers: int = 2,
+    results: Path | None = None,
 ) -> list[dict]:
     prepare_out_dir(out)
     jobs = [(name, m, s, out, adapt_steps) for m in methods for s in range(seeds)]
@@ -78,8 +79,18 @@ def run(
     with ProcessPoolExecutor(max_workers=workers) as pool:
         rows = list(pool.map(_one_job, jobs))
     table = markdown(name, rows, adapt_steps)
-    write_json(out / "summary.json", {"rows": rows, "wall_clock_s": time.perf_counter() - started})
-    (out / "summary.md").write_text(table)
+    methods_stats = {
+        method: {
+            m: aggregate([r["summary"][m] for r in rows if r["method"] == method]) for m in METRICS
+        }
+        for method in dict.fromkeys(r["method"] for r in rows)
+    }
+    summary = {
+        "aggregates": methods_stats,
+        "rows": rows,
+        "wall_clock_s": time.perf_counter() - started,
+    }
+    write_results(out, results, summary, table)
     print(table)
     print(f"written {out / 'summary.md'} in {time.perf_counter() - started:.0f} s")
     return rows

@@ -51,6 +51,7 @@ class GridTraining:
             config.codes,
             master_init=config.master_init,
             worker_init=config.worker_init,
+            switch_cost=config.lam,
         )
         self.posterior = SnippetPosterior(
             spec.n_states, 4, config.window, config.codes, hidden=config.posterior_hidden

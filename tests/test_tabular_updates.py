@@ -89,3 +89,11 @@ def test_fixed_mode_truncation_does_not_bootstrap_the_master():
     start = spec.index(spec.starts[0])
     chosen = agent.master_q[0, start, goal, 2]
     assert sorted(chosen.tolist()) == [0.0, 1.0]  # target 0 (no reward, nothing after), not 0.95
+
+
+def test_untried_switches_are_optimistic_minus_the_known_penalty():
+    agent = TabularHierarchy(3, 2, 4, 3, master_init=1.0, switch_cost=0.05)
+    held = agent.master_q[0, 0, 0]  # (K + 1, K): rows = the code being followed
+    assert np.allclose(np.diag(held[:3]), 1.0)  # keeping the code
+    assert np.allclose(held[:3][~np.eye(3, dtype=bool)], 0.95)  # switching costs lambda
+    assert np.allclose(held[3], 1.0)  # an episode's first choice switches nothing
