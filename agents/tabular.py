@@ -369,8 +369,10 @@ def greedy_episodes(
     copy_of_env: np.ndarray | None = None,
     starts: np.ndarray | None = None,
     seed: int = 0,
+    record: bool = True,
 ) -> list[Episode]:
-    """One greedy episode per goal (no exploration, no learning), with full traces, in order.
+    """One greedy episode per goal (no exploration, no learning), in order; with full traces
+    unless ``record`` is off (outcomes only: several times faster).
 
     Episodes start at ``starts`` (state ids, one per goal) or at the maze's first start cell;
     ``seed`` draws the tie-breaks among equal values.
@@ -386,7 +388,7 @@ def greedy_episodes(
         np.random.default_rng(seed),
         goal_pool=np.asarray(goals),
         copy_of_env=copy_of_env,
-        record=True,
+        record=record,
         starts=starts,
     )
     finished: dict[int, Episode] = {}

@@ -60,7 +60,9 @@ class MazeSpec:
     def from_text(cls, text: str, name: str = "maze") -> MazeSpec:
         """Parse the text format; blank leading/trailing lines and trailing spaces are ignored."""
         rows = [line.rstrip() for line in text.strip("\n").splitlines()]
-        rows = [r for r in rows if r.strip()]
+        if any(not r.strip() for r in rows):
+            blank = next(i for i, r in enumerate(rows) if not r.strip())
+            raise MazeError(f"maze {name!r} has a blank line at row {blank}; remove it")
         if not rows:
             raise MazeError(f"maze {name!r} is empty: give one row per line of '#', '.', 'S', 'G'")
         widths = {len(r) for r in rows}

@@ -80,16 +80,20 @@ def save(run_dir: Path, kind: str, state: dict, extra_files=None) -> None:
     tmp.mkdir(parents=True)
     arrays: dict[str, np.ndarray] = {}
     tree = {"kind": kind, "format_version": FORMAT_VERSION, "state": encode(state, arrays)}
-    with (tmp / ARRAYS).open("wb") as f:
-        np.savez(f, **arrays)
-        f.flush()
-        os.fsync(f.fileno())
-    if extra_files is not None:
-        extra_files(tmp)
-    with (tmp / TREE).open("w") as f:  # written last: its presence marks a complete checkpoint
-        json.dump(tree, f)
-        f.flush()
-        os.fsync(f.fileno())
+    try:
+        with (tmp / ARRAYS).open("wb") as f:
+            np.savez(f, **arrays)
+            f.flush()
+            os.fsync(f.fileno())
+        if extra_files is not None:
+            extra_files(tmp)
+        with (tmp / TREE).open("w") as f:  # written last: its presence marks it complete
+            json.dump(tree, f)
+            f.flush()
+            os.fsync(f.fileno())
+    except BaseException:  # a full disk, an interrupt: the previous checkpoint stays as it was
+        shutil.rmtree(tmp, ignore_errors=True)
+        raise
     if final.exists():
         shutil.rmtree(old, ignore_errors=True)
         os.replace(final, old)

@@ -8,7 +8,7 @@ from pathlib import Path
 
 from experiments.artifacts import write_artifacts
 from experiments.config import ConfigError, add_config_args, build_config
-from experiments.rundir import check_fresh_out, format_summary, read_config
+from experiments.rundir import check_fresh_out, format_summary, prepare_out_dir, read_config
 from experiments.settings import (
     AdaptConfig,
     GeneralizeConfig,
@@ -104,6 +104,8 @@ def cmd_generalize_neural(args: argparse.Namespace) -> None:
     from experiments import generalize_neural as gn
 
     config = build_config(AdaptConfig, None, args)
+    if args.out:
+        prepare_out_dir(Path(args.out))  # an unwritable output fails before the protocol runs
     if config.physics_changed:
         print(gn.format_transfer(gn.transfer(Path(args.run), config, args.out)))
     else:
@@ -141,7 +143,7 @@ def cmd_generalize_grid(args: argparse.Namespace) -> None:
     from experiments import generalize_grid as gg
 
     gen = build_config(GeneralizeConfig, None, args)
-    out = Path(args.out or "runs/generalize-grid")
+    out = prepare_out_dir(Path(args.out or "runs/generalize-grid"))  # before any training
     training = train_or_load(args, out)
     result = gg.run_protocol(training, gen, out)
     print(gg.format_table(result))
@@ -197,6 +199,21 @@ def add_run_args(parser: argparse.ArgumentParser, config_help: str, out_help: st
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
 
 
+def at_least(low: int):
+    """An argparse type: an integer >= ``low`` (a usage error, exit 2, otherwise)."""
+
+    def parse(text: str) -> int:
+        try:
+            value = int(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"{text!r} is not an integer") from None
+        if value < low:
+            raise argparse.ArgumentTypeError(f"must be >= {low}, got {value}")
+        return value
+
+    return parse
+
+
 def add_commands(sub: argparse._SubParsersAction) -> None:
     train = sub.add_parser("train", help="train the hierarchy on a world")
     worlds = train.add_subparsers(dest="target", required=True, metavar="WORLD")
@@ -245,7 +262,7 @@ def add_generalize_commands(sub: argparse._SubParsersAction) -> None:
 def add_study_commands(sub: argparse._SubParsersAction) -> None:
     sw = command_parser(sub, "sweep", "a neural config over seeds and methods, with adaptation")
     sw.add_argument("config", help="shipped config name or TOML file")
-    sw.add_argument("--seeds", type=int, default=3, help="seeds per method (0, 1, ...)")
+    sw.add_argument("--seeds", type=at_least(1), default=3, help="seeds per method (0, 1, ...)")
     sw.add_argument(
         "--methods",
         nargs="+",
@@ -253,7 +270,7 @@ def add_study_commands(sub: argparse._SubParsersAction) -> None:
         choices=Method.__args__,
         help="methods to train on the same config, budget and seeds",
     )
-    sw.add_argument("--adapt-steps", type=int, default=10_000, help="0: no adaptation")
+    sw.add_argument("--adapt-steps", type=at_least(0), default=10_000, help="0: no adaptation")
     sw.add_argument("--out", help="output directory (default: runs/sweep-CONFIG)")
     sw.add_argument("--results", metavar="FILE.json", help="also write the summary here (+ .md)")
     sw.set_defaults(func=cmd_sweep)
@@ -267,8 +284,10 @@ def add_study_commands(sub: argparse._SubParsersAction) -> None:
         default=["open", "four_rooms"],
         help="mazes with shipped MAZE_4goals / MAZE_8goals configs",
     )
-    rep.add_argument("--seeds", type=int, default=5, help="seeds per config (0, 1, ...)")
-    rep.add_argument("--budget", type=int, default=100, help="adaptation episodes per unseen goal")
+    rep.add_argument("--seeds", type=at_least(1), default=5, help="seeds per config (0, 1, ...)")
+    rep.add_argument(
+        "--budget", type=at_least(1), default=100, help="adaptation episodes per unseen goal"
+    )
     rep.add_argument("--out", default="runs/reproduce", help="output directory")
     rep.add_argument("--results", metavar="FILE.json", help="also write the summary here (+ .md)")
     rep.set_defaults(func=cmd_reproduce)

@@ -62,6 +62,7 @@ def training_value_table(training: GridTraining) -> tuple[np.ndarray, np.ndarray
         None,
         config.time_limit(spec),
         starts=starts,
+        record=False,
     )
     steps = np.array([ep.length if ep.success else -1 for ep in episodes]).reshape(n_states, -1)
     observed = steps > 0
@@ -157,6 +158,7 @@ def adapt(
             copy_of_env=np.tile(copies, draws),
             starts=np.full(draws * len(unseen), start),
             seed=seed,
+            record=False,
         )
         shape = (draws, len(unseen))
         success = np.array([ep.success for ep in evals]).reshape(shape)

@@ -7,6 +7,7 @@ validates every value from these classes before torch, SB3, MuJoCo or rerun are 
 
 from __future__ import annotations
 
+import os
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Literal
@@ -54,7 +55,7 @@ class GridConfig(TabularParams):
         low=0,
     )
     solved_patience: int = param(
-        3,
+        8,
         "stop once this many evaluations in a row reach every training goal (0: all steps)",
         low=0,
     )
@@ -95,10 +96,24 @@ class GridConfig(TabularParams):
             spec = spec.with_goals([tuple(g) for g in self.train_goals])
         if not spec.goals:
             raise ConfigError(f"maze {spec.name!r} has no G cell; give --train-goals R,C ...")
+        self.check_memory(spec)
         return spec
 
     def time_limit(self, spec: MazeSpec) -> int:
         return self.max_episode_steps or spec.default_time_limit()
+
+    def check_memory(self, spec: MazeSpec) -> None:
+        """Refuse, with the estimate, a maze and code count whose tables will not fit: the
+        master's Q[s, g, followed code, code] and the BFS table grow with states squared."""
+        s, k = spec.n_states, self.codes
+        need = 8 * (s * s * (k + 1) * k + s * s + 2 * s * k * 4)
+        limit = float(os.environ.get("IHRL_MEMORY_LIMIT_GB", "8")) * 2**30
+        if need > limit:
+            raise ConfigError(
+                f"maze {spec.name!r} ({s} free cells) with {k} codes needs about "
+                f"{need / 2**30:.1f} GiB of tables, over the {limit / 2**30:.0f} GiB limit; use "
+                "fewer codes or a smaller maze (or raise IHRL_MEMORY_LIMIT_GB)"
+            )
 
     def step_cap(self, spec: MazeSpec) -> int:
         """The training budget: ``steps``, or one that grows with the maze."""

@@ -42,6 +42,7 @@ class GridTraining:
         self.config = config
         self.spec = config.resolve_maze()
         spec = self.spec
+        torch.set_num_threads(1)  # a small posterior: more threads only contend (4.6x slower)
         torch.manual_seed(config.seed)
         self.rng = np.random.default_rng(config.seed)
         self.agent = TabularHierarchy(

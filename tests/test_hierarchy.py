@@ -160,3 +160,14 @@ def test_reselect_mode_learns_and_logs_the_planner_term(tmp_path):
     rows = [json.loads(line) for line in (tmp_path / "metrics.jsonl").read_text().splitlines()]
     assert min(r["train_return_planner"] for r in rows) < 0.0  # switches were charged
     assert all(r["train_return_planner"] <= 0.0 for r in rows)
+
+
+def test_a_larger_posterior_weight_no_longer_costs_the_goals(tmp_path):
+    """beta = 0.05 made the old, positive bonus pay for staying alive (win rate < 1)."""
+    from experiments.config import build_config
+    from experiments.settings import config_path
+
+    config = build_config(GridConfig, config_path("open_4goals"), None)
+    config.beta = 0.05
+    summary = run(start(config, tmp_path), tmp_path, progress=False)
+    assert summary["train_win_rate"] == 1.0
