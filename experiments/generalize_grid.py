@@ -147,22 +147,7 @@ def adapt(
     optimal = spec.distances[start, unseen]
 
     def evaluate(seed: int, draws: int = 1):
-        """``draws`` greedy episodes per goal, all in one batch: (draws, goals) outcomes."""
-        evals = greedy_episodes(
-            agent,
-            spec,
-            np.tile(unseen, draws),
-            params,
-            None,
-            limit,
-            copy_of_env=np.tile(copies, draws),
-            starts=np.full(draws * len(unseen), start),
-            seed=seed,
-            record=False,
-        )
-        shape = (draws, len(unseen))
-        success = np.array([ep.success for ep in evals]).reshape(shape)
-        return success, np.array([ep.length for ep in evals]).reshape(shape)
+        return greedy_outcomes(agent, spec, unseen, params, limit, seed, draws)
 
     # zero-shot: the expected greedy success over the tie-breaking randomness
     draws, lengths = evaluate(config.seed, gen.zero_shot_draws)
@@ -199,6 +184,26 @@ def adapt(
         for j, g in enumerate(unseen)
     ]
     return per_goal, {"win_rate": win_curve, "median_path_ratio": path_curve}
+
+
+def greedy_outcomes(agent, spec, unseen, params, limit: int, seed: int, draws: int = 1):
+    """``draws`` greedy episodes per unseen goal from the first start, each goal on its own
+    copy, all in one batch: (draws, goals) successes and lengths."""
+    evals = greedy_episodes(
+        agent,
+        spec,
+        np.tile(unseen, draws),
+        params,
+        None,
+        limit,
+        copy_of_env=np.tile(np.arange(len(unseen)), draws),
+        starts=np.full(draws * len(unseen), spec.index(spec.starts[0])),
+        seed=seed,
+        record=False,
+    )
+    shape = (draws, len(unseen))
+    success = np.array([ep.success for ep in evals]).reshape(shape)
+    return success, np.array([ep.length for ep in evals]).reshape(shape)
 
 
 def first_and_stable_success(success: np.ndarray) -> tuple[list, list]:

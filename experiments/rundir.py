@@ -143,6 +143,17 @@ def begin_run(out: Path, config, kind: str, overwrite: bool = False) -> None:
     write_json(out / "config.json", dataclasses.asdict(config))
 
 
+def resume_run(run_dir: Path, load_run, steps: int | None = None):
+    """A run loaded (and checked) by ``load_run(run_dir, overrides)``, then locked; ``steps``
+    a new total. Metrics rows logged after the checkpoint are dropped (they are redone)."""
+    training = load_run(run_dir, {"steps": steps} if steps else None)
+    lock_run(run_dir)
+    if steps:
+        write_json(Path(run_dir) / "config.json", dataclasses.asdict(training.config))
+    rewrite_metrics(run_dir, training.history)
+    return training
+
+
 def run_kind(run_dir: Path) -> str:
     """``"grid"`` or ``"neural"``, from the run's manifest; anything else is a one-line error."""
     run_dir = Path(run_dir)

@@ -6,7 +6,6 @@ The loop is CleanRL-plain: step the batched envs, learn online, evaluate greedil
 
 from __future__ import annotations
 
-import dataclasses
 import time
 from pathlib import Path
 
@@ -25,10 +24,8 @@ from experiments.rundir import (
     NonFiniteError,
     append_jsonl,
     begin_run,
-    lock_run,
     read_config,
-    rewrite_metrics,
-    write_json,
+    resume_run,
 )
 from experiments.settings import GridConfig
 
@@ -292,10 +289,5 @@ def resume_finished(run_dir: Path) -> GridTraining:
 
 
 def resume(run_dir: Path, steps: int | None = None) -> GridTraining:
-    """Load the last checkpoint; metrics rows logged after it are dropped (they are redone)."""
-    training = load_run(run_dir, {"steps": steps} if steps else None)  # checked, then locked
-    lock_run(run_dir)
-    if steps:
-        write_json(Path(run_dir) / "config.json", dataclasses.asdict(training.config))
-    rewrite_metrics(run_dir, training.history)
-    return training
+    """Continue from the last checkpoint (``steps``: a new total)."""
+    return resume_run(run_dir, load_run, steps)

@@ -10,7 +10,6 @@ budget and seed instead.
 
 from __future__ import annotations
 
-import dataclasses
 import time
 from pathlib import Path
 from typing import Any
@@ -42,10 +41,8 @@ from experiments.rundir import (
     NonFiniteError,
     append_jsonl,
     begin_run,
-    lock_run,
     read_config,
-    rewrite_metrics,
-    write_json,
+    resume_run,
 )
 from experiments.settings import NeuralConfig
 from experiments.worlds import make_world
@@ -297,10 +294,5 @@ def load_run(run_dir: Path, overrides: dict | None = None) -> NeuralTraining:
 
 
 def resume(run_dir: Path, steps: int | None = None) -> NeuralTraining:
-    """Continue from the last checkpoint; metrics rows logged after it are redone."""
-    training = load_run(run_dir, {"steps": steps} if steps else None)  # checked, then locked
-    lock_run(run_dir)
-    if steps:
-        write_json(Path(run_dir) / "config.json", dataclasses.asdict(training.config))
-    rewrite_metrics(run_dir, training.history)
-    return training
+    """Continue from the last checkpoint (``steps``: a new total)."""
+    return resume_run(run_dir, load_run, steps)

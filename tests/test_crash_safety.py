@@ -94,3 +94,43 @@ def test_a_full_disk_exits_1_with_one_line_and_keeps_the_last_checkpoint(
     state, _ = checkpoint.load(run, "grid")  # the first checkpoint, intact
     assert state["iteration"] == 20
     assert not (run / "checkpoint.tmp").exists()
+
+
+def test_a_non_finite_table_stops_with_exit_3_and_keeps_the_last_good_state(
+    tmp_path, monkeypatch, capsys
+):
+    from experiments.train_grid import GridTraining
+
+    honest = GridTraining.train_iteration
+
+    def diverging(self):
+        honest(self)
+        if self.iteration == 30:
+            self.agent.worker_q[0, 0, 0, 0] = np.nan
+
+    monkeypatch.setattr(GridTraining, "train_iteration", diverging)
+    maze = tmp_path / "corridor.txt"
+    maze.write_text(CORRIDOR)
+    run = tmp_path / "run"
+    argv = ["train", "grid", "--maze", str(maze), "--n-envs", "4", "--steps", "60"]
+    argv += ["--eval-every", "20", "--solved-patience", "0", "--no-progress", "--out", str(run)]
+    assert main(argv) == 3
+    err = capsys.readouterr().err.strip()
+    assert "worker_q is not finite at step 40" in err and "\n" not in err
+    state, _ = checkpoint.load(run, "grid")
+    assert state["iteration"] == 20 and np.isfinite(state["agent"]["worker_q"]).all()
+    assert len(rows(run)) == 1 and not (run / "metrics.json").exists()
+
+
+def test_outputs_follow_the_users_umask(tmp_path):
+    maze = tmp_path / "corridor.txt"
+    maze.write_text(CORRIDOR)
+    run = tmp_path / "run"
+    old = os.umask(0o027)
+    try:
+        argv = ["train", "grid", "--maze", str(maze), "--n-envs", "4", "--steps", "20"]
+        assert main([*argv, "--eval-every", "20", "--no-progress", "--out", str(run)]) == 0
+    finally:
+        os.umask(old)
+    for name in ("config.json", "metrics.json", "checkpoint/state.json", "checkpoint/arrays.npz"):
+        assert (run / name).stat().st_mode & 0o777 == 0o640, name

@@ -1,0 +1,35 @@
+#!/usr/bin/env bash
+# Single-setting probes quoted in the README, 3 seeds each (nine rooms: 1), written to
+# docs/results/probes.json. Run from the repository root with the venv active:
+#   bash docs/results/probes.sh
+set -euo pipefail
+out=$(mktemp -d)
+probe() {  # name, then `ihrl train grid` arguments
+  local name=$1 seeds=$2; shift 2
+  for ((s = 0; s < seeds; s++)); do
+    ihrl train grid "$@" --seed "$s" --out "$out/$name/seed$s" --no-progress > /dev/null
+  done
+}
+probe open_8goals_reselect 3 --config open_8goals --code-mode reselect
+probe four_rooms_4goals_window4 3 --config four_rooms_4goals --window 4
+probe four_rooms_8goals_window4 3 --config four_rooms_8goals --window 4
+probe nine_rooms_defaults 1 --maze nine_rooms --codes 8
+python - "$out" <<'PY'
+import json, sys
+from pathlib import Path
+from experiments.rundir import write_json
+from experiments.stats import aggregate
+keys = ("train_win_rate", "single_code_share", "mutual_information_nats",
+        "mutual_information_max_nats", "env_steps")
+out = {}
+for probe in sorted(Path(sys.argv[1]).iterdir()):
+    runs = [json.loads((d / "metrics.json").read_text()) for d in sorted(probe.iterdir())]
+    out[probe.name] = {
+        "runs": [{k: r[k] for k in keys} for r in runs],
+        "mi_over_log_k": aggregate(
+            [r["mutual_information_nats"] / r["mutual_information_max_nats"] for r in runs]
+        ),
+    }
+write_json(Path("docs/results/probes.json"), out)
+PY
+rm -rf "$out"
