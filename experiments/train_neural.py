@@ -23,7 +23,7 @@ from stable_baselines3.common.vec_env import DummyVecEnv
 from tqdm import tqdm
 
 from agents.episode import TERMS, Episode
-from agents.neural import Hierarchy
+from agents.neural import Hierarchy, snippet_token_size
 from agents.sb3 import (
     CodeConditionedEnv,
     HierarchyCallback,
@@ -95,6 +95,25 @@ def sb3_kwargs(c: NeuralConfig, algo: str, snippet_shape: tuple[int, int] | None
     return kwargs
 
 
+def check_buffer_memory(c: NeuralConfig, world: MultiGoalEnv) -> None:
+    """Refuse, with the estimate, a replay buffer that will not fit (SB3 preallocates it):
+    observations twice (obs and next obs), action, and the hierarchy's snippets."""
+    import os
+
+    obs = sum(int(np.prod(space.shape)) for space in world.observation_space.spaces.values())
+    row = 2 * obs + int(np.prod(world.action_space.shape or (1,))) + 4
+    if c.method == "ihrl":
+        row += c.window * snippet_token_size(world) + 2
+    need = 4 * row * c.buffer_size
+    limit = float(os.environ.get("IHRL_MEMORY_LIMIT_GB", "8")) * 2**30
+    if need > limit:
+        raise ConfigError(
+            f"buffer_size {c.buffer_size} needs about {need / 2**30:.3g} GiB of replay memory, "
+            f"over the {limit / 2**30:.3g} GiB limit; lower buffer_size (or raise "
+            "IHRL_MEMORY_LIMIT_GB)"
+        )
+
+
 class NeuralTraining:
     """One run: the world, the hierarchy, the SB3 worker, the evaluation env and the history."""
 
@@ -104,6 +123,7 @@ class NeuralTraining:
         torch.manual_seed(c.seed)
         self.world = make_world(c.world_settings())  # fails here on a bad maze / goal / world
         self.algo = algo_name(c, self.world)
+        check_buffer_memory(c, self.world)
         self.hierarchy = Hierarchy(self.world, c, seed=c.seed)
         self.history: list[dict] = []
         self.snapshots: list = []  # (env steps, recorded greedy episodes) when recording

@@ -14,7 +14,7 @@ ARENA = ["train", "point-arena", "--steps", "300", "--eval-every", "300", "--no-
 
 
 @pytest.fixture(scope="module")
-def files(tmp_path_factory):
+def files(tmp_path_factory, arena_run):
     """Inputs the rows refer to: mazes, configs, a finished grid run, broken checkpoints."""
     d = tmp_path_factory.mktemp("inputs")
     (d / "maze.txt").write_text(CORRIDOR)
@@ -39,6 +39,13 @@ def files(tmp_path_factory):
             tree.write_bytes(os.urandom(300))
         else:
             tree.write_text(tree.read_text()[:200])
+    for name, part, damage in (
+        ("neural-empty", "state.json", b""),
+        ("neural-arrays", "arrays.npz", b"PK\x03\x04 truncated"),
+        ("neural-worker", "worker.zip", os.urandom(500)),
+    ):
+        os.system(f"cp -r {arena_run} {d / name}")
+        (d / name / "checkpoint" / part).write_bytes(damage)
     (d / "own-folder").mkdir()
     (d / "own-folder" / "notes.txt").write_text("mine")
     (d / "plainfile").write_text("x")
@@ -106,6 +113,10 @@ ROWS = [
     (["train", "grid", "--no-progress"], ["--resume", "{d}/ckpt-random"], 2, "state.json"),
     (["train", "grid", "--no-progress"], ["--resume", "{d}/ckpt-truncated"], 2, "state.json"),
     (["train", "point-arena", "--no-progress"], ["--resume", "{d}/run"], 2, "grid run"),
+    (["train", "point-arena", "--no-progress"], ["--resume", "{d}/neural-empty"], 2, "state.json"),
+    (["train", "point-arena", "--no-progress"], ["--resume", "{d}/neural-arrays"], 2, "damaged"),
+    (["train", "point-arena", "--no-progress"], ["--resume", "{d}/neural-worker"], 2, "worker.zip"),
+    (["record"], ["{d}/neural-worker"], 2, "worker.zip"),
     # --- neural configs
     (ARENA, ["--learning-rate", "1e8"], 2, "learning_rate must be > 0.0 and <= 1.0"),
     (ARENA, ["--learning-rate", "nan"], 2, "learning_rate"),

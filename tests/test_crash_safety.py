@@ -134,3 +134,27 @@ def test_outputs_follow_the_users_umask(tmp_path):
         os.umask(old)
     for name in ("config.json", "metrics.json", "checkpoint/state.json", "checkpoint/arrays.npz"):
         assert (run / name).stat().st_mode & 0o777 == 0o640, name
+
+
+def test_a_killed_neural_run_leaves_a_loadable_checkpoint_and_resumes(tmp_path):
+    run = tmp_path / "arena"
+    code = "import sys; from experiments.cli import main; sys.exit(main(sys.argv[1:]))"
+    argv = [sys.executable, "-c", code, "train", "point-arena", "--no-progress", "--out", str(run)]
+    argv += ["--codes", "2", "--steps", "3000", "--eval-every", "150", "--learning-starts", "100"]
+    argv += ["--net-arch", "16", "16", "--batch-size", "32", "--max-episode-steps", "40"]
+    proc = subprocess.Popen(argv, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
+    deadline = time.monotonic() + 60
+    while not (run / "checkpoint" / "state.json").is_file() and time.monotonic() < deadline:
+        time.sleep(0.2)
+    time.sleep(1.0)  # somewhere inside training, between checkpoints or inside one
+    os.kill(proc.pid, signal.SIGKILL)
+    proc.wait()
+    from experiments import train_neural
+
+    loaded = train_neural.load_run(run)  # the last complete checkpoint
+    assert 0 < loaded.env_steps < 3000 and loaded.env_steps % 150 == 0
+    resume = [sys.executable, "-c", code, "train", "point-arena", "--no-progress"]
+    done = subprocess.run([*resume, "--resume", str(run)], capture_output=True, text=True)
+    assert done.returncode == 0, done.stderr
+    assert json.loads((run / "metrics.json").read_text())["env_steps"] == 3000
+    assert not [p.name for p in run.rglob("*") if p.name.endswith((".tmp", ".old"))]
