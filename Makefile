@@ -9,7 +9,7 @@ OUT    ?= runs/reproduce
 $(STAMP): pyproject.toml constraints.txt
 	test -x $(PY) || python3 -m venv $(VENV)
 	$(PY) -m pip install -q --upgrade pip
-	$(PY) -m pip install -q -c constraints.txt -e ".[dev,bench,mujoco]"
+	$(PY) -m pip install -q -c constraints.txt -e ".[dev,bench,mujoco,sweep]"
 	touch $(STAMP)
 
 run: $(STAMP)

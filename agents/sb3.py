@@ -218,9 +218,13 @@ class HierarchyCallback(BaseCallback):
                 h.set_progress(t / self.total_steps)
             buffer = self.model.replay_buffer
             if t % p.posterior_every == 0 and buffer.size() >= p.posterior_batch:
-                h.posterior_step(*buffer.recent(p.posterior_recent, p.posterior_batch, h.rng))
+                batch = buffer.recent(p.posterior_recent, p.posterior_batch, h.rng)
+                self.logger.record_mean("hierarchy/posterior_loss", h.posterior_step(*batch))
             if t % p.master_update_every == 0:
-                h.master_update()
+                loss = h.master_update()
+                if loss is not None:
+                    self.logger.record("hierarchy/master_loss", loss)
+            self.logger.record("hierarchy/master_eps", h.master_eps)
         if t % 1000 == 0:
             self.on_collect()
         if t % self.eval_every == 0:

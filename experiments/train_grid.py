@@ -28,6 +28,7 @@ from experiments.rundir import (
     resume_run,
 )
 from experiments.settings import GridConfig
+from experiments.tblog import TensorBoardLog
 
 KIND = "grid"
 
@@ -79,6 +80,7 @@ class GridTraining:
         self.history: list[dict] = []
         self.snapshots: list = []  # (env steps, recorded greedy episodes) when recording
         self._window_returns: list[dict] = []
+        self._posterior_losses: list[float] = []  # since the last evaluation
 
     # ----------------------------------------------------------------- checkpoint
     def state(self) -> dict:
@@ -90,6 +92,7 @@ class GridTraining:
             "history": self.history,
             "snapshots": self.snapshots,
             "window_returns": self._window_returns,
+            "posterior_losses": self._posterior_losses,
             "rng": self.rng.bit_generator.state,
             "torch_rng": torch.get_rng_state(),
             "agent": self.agent.state(),
@@ -106,6 +109,7 @@ class GridTraining:
         self.iteration, self.wall_clock_s = state["iteration"], state["wall_clock_s"]
         self.history, self.snapshots = state["history"], state["snapshots"]
         self._window_returns = state["window_returns"]
+        self._posterior_losses = state["posterior_losses"]
         self.rng.bit_generator.state = state["rng"]
         torch.set_rng_state(state["torch_rng"])
         self.agent.load_state(state["agent"])
@@ -134,7 +138,7 @@ class GridTraining:
     def train_iteration(self) -> None:
         self.runner.step(self.config.master_eps, self.epsilon())
         if self.iteration % self.config.posterior_every == 0 and self.trainer.size > 0:
-            self.trainer.train_step()
+            self._posterior_losses.append(self.trainer.train_step())
         self._window_returns.extend(ep.returns for ep in self.runner.take_episodes())
         self.iteration += 1
 
@@ -186,7 +190,11 @@ class GridTraining:
             values = [r[term] for r in self._window_returns]
             row[f"train_return_{term}"] = float(np.mean(values)) if values else 0.0
         row["train_episodes"] = len(self._window_returns)
-        self._window_returns = []
+        losses = self._posterior_losses
+        row["posterior_loss"] = float(np.mean(losses)) if losses else None
+        codes = np.concatenate([ep.codes for ep in episodes]).astype(np.int64)
+        row["code_share"] = (np.bincount(codes, minlength=self.config.codes) / len(codes)).tolist()
+        self._window_returns, self._posterior_losses = [], []
         return row
 
     def summary(self) -> dict:
@@ -242,6 +250,7 @@ def run(
         desc=f"train grid {training.spec.name}",
         unit="step",
     )
+    log = TensorBoardLog(run_dir)
     while not training.finished:
         started = time.perf_counter()
         for _ in range(min(config.eval_every, training.step_cap - training.iteration)):
@@ -251,13 +260,16 @@ def run(
         row = training.evaluate()
         training.history.append(row)
         append_jsonl(run_dir / "metrics.jsonl", row)
+        log.row(row, row["env_steps"])
         checkpoint.save(run_dir, KIND, training.state())
         bar.update(row["iteration"] - bar.n)
         bar.set_postfix(win=f"{row['win_rate']:.2f}", mi=f"{row['mutual_information_nats']:.2f}")
         if stop_at is not None and training.iteration >= stop_at and not training.finished:
             bar.close()
+            log.close()
             return None
     bar.close()
+    log.close()
     return rundir.write_summary(training, run_dir)
 
 

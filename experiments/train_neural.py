@@ -18,6 +18,7 @@ import numpy as np
 import torch
 from stable_baselines3 import DDPG, DQN, SAC, HerReplayBuffer
 from stable_baselines3.common.base_class import BaseAlgorithm
+from stable_baselines3.common.logger import configure
 from stable_baselines3.common.monitor import Monitor
 from stable_baselines3.common.vec_env import DummyVecEnv
 from tqdm import tqdm
@@ -45,6 +46,7 @@ from experiments.rundir import (
     resume_run,
 )
 from experiments.settings import NeuralConfig
+from experiments.tblog import TensorBoardLog
 from experiments.worlds import make_world
 
 ALGOS: dict[str, type[BaseAlgorithm]] = {"dqn": DQN, "sac": SAC, "ddpg": DDPG}
@@ -272,6 +274,8 @@ def run(
             unit="step",
         )
         started = time.perf_counter()
+        log = TensorBoardLog(run_dir)  # the rows; SB3's own logger writes its losses beside
+        training.model.set_logger(configure(str(run_dir / "tb" / "sb3"), ["tensorboard"]))
 
         def on_eval(t: int) -> bool:
             nonlocal started
@@ -281,6 +285,8 @@ def run(
             row = training.evaluate()
             training.history.append(row)
             append_jsonl(run_dir / "metrics.jsonl", row)
+            log.row(row, t)
+            training.model.logger.dump(t)
             training.save(run_dir)
             started = time.perf_counter()
             bar.update(t - bar.n)
@@ -290,6 +296,7 @@ def run(
         callback = training.callback(min(c.eval_every, c.steps), on_eval)
         training.model.learn(remaining, callback=callback, reset_num_timesteps=False)
         bar.close()
+        log.close()
         if training.env_steps < c.steps:
             return None
         training.save(run_dir)  # SB3 takes one more gradient step after the last callback

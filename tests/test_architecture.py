@@ -10,7 +10,7 @@ PACKAGES = ("envs", "agents", "uvfa", "experiments")
 LAYERS = [
     ["envs"],
     ["agents", "uvfa"],
-    ["experiments.config", "experiments.stats"],
+    ["experiments.config", "experiments.stats", "experiments.tblog"],
     [
         "experiments.worlds",
         "experiments.settings",

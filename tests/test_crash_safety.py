@@ -76,7 +76,8 @@ def small_disk(tmp_path):
         return mount
 
     yield make
-    subprocess.run(["umount", str(mount)], check=False, capture_output=True)
+    # lazily: this process may still hold the run's lock file open on it
+    subprocess.run(["umount", "-l", str(mount)], check=False, capture_output=True)
 
 
 def test_a_full_disk_exits_1_with_one_line_and_keeps_the_last_checkpoint(
