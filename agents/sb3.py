@@ -265,8 +265,13 @@ def load_buffer_state(buffer, state: dict) -> None:
 
 
 def model_scalars(model: BaseAlgorithm) -> dict:
-    """The SB3 model's plain counters and settings (step counts, schedules' progress)."""
-    return {k: v for k, v in vars(model).items() if type(v) in (int, float, bool)}
+    """The SB3 model's plain counters and settings (step counts, schedules' progress); not
+    whether it had a custom logger, which belongs to the process that set it."""
+    return {
+        k: v
+        for k, v in vars(model).items()
+        if type(v) in (int, float, bool) and k != "_custom_logger"
+    }
 
 
 def load_worker(model: BaseAlgorithm, path: Path, scalars: dict) -> None:
