@@ -112,6 +112,19 @@ def cmd_generalize_neural(args: argparse.Namespace) -> None:
         print(gn.format_table(gn.run(Path(args.run), config, args.out)))
 
 
+def engine_of(args: argparse.Namespace):
+    from experiments.engine import Engine
+
+    return Engine(
+        args.engine,
+        args.address,
+        args.cpus_per_trial,
+        args.gpus_per_trial,
+        args.max_failures,
+        args.resume,
+    )
+
+
 def cmd_sweep(args: argparse.Namespace) -> None:
     from experiments import sweep
 
@@ -122,6 +135,7 @@ def cmd_sweep(args: argparse.Namespace) -> None:
         seeds=args.seeds,
         methods=tuple(args.methods),
         adapt_steps=args.adapt_steps,
+        engine=engine_of(args),
         results=args.results,
     )
 
@@ -163,6 +177,7 @@ def cmd_reproduce(args: argparse.Namespace) -> None:
         mazes=tuple(args.mazes),
         seeds=args.seeds,
         budget=args.budget,
+        engine=engine_of(args),
         results=args.results,
     )
 
@@ -197,6 +212,22 @@ def add_run_args(parser: argparse.ArgumentParser, config_help: str, out_help: st
         help="clear an existing run directory at --out first (never a folder without a run)",
     )
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
+
+
+def add_engine_args(parser: argparse.ArgumentParser) -> None:
+    """Where a study's trials run (Ray Tune unless --engine serial)."""
+    parser.add_argument(
+        "--engine", choices=["ray", "serial"], default="ray", help="Ray Tune, or one by one here"
+    )
+    parser.add_argument("--address", help="an existing Ray cluster (default: start one here)")
+    parser.add_argument("--cpus-per-trial", type=float, default=1.0, help="CPUs per trial")
+    parser.add_argument("--gpus-per-trial", type=float, default=0.0, help="GPUs per trial")
+    parser.add_argument(
+        "--max-failures", type=at_least(0), default=2, help="retries of a failed trial"
+    )
+    parser.add_argument(
+        "--resume", action="store_true", help="continue an interrupted study in --out"
+    )
 
 
 def at_least(low: int):
@@ -273,6 +304,7 @@ def add_study_commands(sub: argparse._SubParsersAction) -> None:
     sw.add_argument("--adapt-steps", type=at_least(0), default=10_000, help="0: no adaptation")
     sw.add_argument("--out", help="output directory (default: runs/sweep-CONFIG)")
     sw.add_argument("--results", metavar="FILE.json", help="also write the summary here (+ .md)")
+    add_engine_args(sw)
     sw.set_defaults(func=cmd_sweep)
 
     rep = command_parser(
@@ -290,4 +322,5 @@ def add_study_commands(sub: argparse._SubParsersAction) -> None:
     )
     rep.add_argument("--out", default="runs/reproduce", help="output directory")
     rep.add_argument("--results", metavar="FILE.json", help="also write the summary here (+ .md)")
+    add_engine_args(rep)
     rep.set_defaults(func=cmd_reproduce)

@@ -1,15 +1,16 @@
 """``ihrl reproduce``: the paper's 4-goal / 8-goal experiments and the generalisation study.
 
-Every (config, seed) is an independent run directory; seeds run two at a time (one per core).
+Every (config, seed) is an independent run directory and one trial of the engine (Ray Tune by
+default, one trial per core).
 The summary reports median, IQM and a 95 % bootstrap CI over seeds, as JSON and Markdown.
 """
 
 from __future__ import annotations
 
 import time
-from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 
+from experiments.engine import Engine, attempt, new_study, run_trials
 from experiments.rundir import prepare_out_dir, write_results
 from experiments.stats import aggregate, cell
 
@@ -31,7 +32,9 @@ GEN_METRICS = (
 )
 
 
-def _one_seed(job: tuple[str, int, Path, bool, int]) -> dict:
+def grid_trial(job: dict) -> dict:
+    """One (config, seed): train (or resume) its run directory, then the generalisation
+    protocol for the 4-goal configs; returns the row the tables are made of."""
     import torch
 
     from experiments import generalize_grid, train_grid
@@ -40,19 +43,26 @@ def _one_seed(job: tuple[str, int, Path, bool, int]) -> dict:
     from experiments.settings import GeneralizeConfig, GridConfig, config_path
 
     torch.set_num_threads(1)
-    name, seed, out, generalize, budget = job
+    name, seed = job["config"], job["seed"]
     config = build_config(GridConfig, config_path(name), None)
     config.seed = seed
-    run_dir = out / name / f"seed{seed}"
-    training = train_grid.start(config, run_dir, overwrite=True)  # the study rebuilds its runs
+    for key, value in job.get("overrides", {}).items():  # a search's sampled values
+        setattr(config, key, value)
+    run_dir = Path(job["out"]) / name / f"seed{seed}"
+    training = attempt(
+        run_dir,
+        job["study"],
+        lambda: train_grid.start(config, run_dir, overwrite=True),  # the study's own runs
+        train_grid.resume,
+    )
     summary = train_grid.run(training, run_dir, progress=False)
     write_artifacts(training, summary, run_dir)
     summary["mi_over_log_k"] = summary["mutual_information_nats"] / max(
         summary["mutual_information_max_nats"], 1e-12
     )
     row = {"config": name, "seed": seed, "train": summary}
-    if generalize:
-        gen = GeneralizeConfig(budget=budget)
+    if job["generalize"]:
+        gen = GeneralizeConfig(budget=job["budget"])
         result = generalize_grid.run_protocol(training, gen, run_dir / "generalize")
         row["generalize"] = result["methods"]
         row["uvfa"] = result["uvfa"]
@@ -116,21 +126,27 @@ def run(
     mazes: tuple[str, ...] = STUDY_MAZES,
     seeds: int = 5,
     budget: int = 100,
-    workers: int = 2,
+    engine: Engine | None = None,
     results: Path | None = None,
 ):
     """Every maze's 4-goal (with the generalisation study) and 8-goal config, ``seeds`` each."""
     prepare_out_dir(out)
-    jobs = [(f"{m}_4goals", s, out, True, budget) for m in mazes for s in range(seeds)]
-    jobs += [(f"{m}_8goals", s, out, False, budget) for m in mazes for s in range(seeds)]
+    engine = engine or Engine()
+    study = new_study(out, engine)
+    base = {"out": str(out), "budget": budget, "study": study}
+    jobs = [
+        {**base, "config": f"{m}_{goals}goals", "seed": s, "generalize": goals == 4}
+        for goals in (4, 8)
+        for m in mazes
+        for s in range(seeds)
+    ]
     started = time.perf_counter()
-    with ProcessPoolExecutor(max_workers=workers) as pool:
-        rows = list(pool.map(_one_seed, jobs))
+    rows = run_trials("reproduce", jobs, grid_trial, out, engine)
     stats = aggregates(rows)
     table = markdown(stats, seeds)
     wall = time.perf_counter() - started
-    summary = {"aggregates": stats, "rows": rows, "wall_clock_s": wall}
+    summary = {"aggregates": stats, "rows": rows, "wall_clock_s": wall, "engine": engine.name}
     write_results(out, results, summary, table)
     print(table)
-    print(f"written {out / 'summary.md'} in {time.perf_counter() - started:.0f} s")
+    print(f"written {out / 'summary.md'} in {wall:.0f} s")
     return rows

@@ -19,6 +19,7 @@ LAYERS = [
         "experiments.episodes",
         "experiments.evaluate_neural",
     ],
+    ["experiments.engine"],
     ["experiments.train_grid", "experiments.train_neural"],
     [
         "experiments.generalize_grid",

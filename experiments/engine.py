@@ -1,0 +1,120 @@
+"""Where a study's trials run: Ray Tune (local cores by default, any cluster with ``address``)
+or serially in this process. One trial = one job dict, run by a module-level function that
+writes its own run directory and returns its summary row, so both engines give the same rows.
+
+Ray adds what a home-made pool lacked: retries of a failed trial (``max_failures``; the trial
+resumes from its run directory's checkpoint), resuming an interrupted study without re-running
+finished trials (``resume``), placement by ``cpus_per_trial`` / ``gpus_per_trial``, clusters.
+"""
+
+from __future__ import annotations
+
+import os
+from collections.abc import Callable
+from dataclasses import dataclass
+from pathlib import Path
+
+from experiments.config import ConfigError
+from experiments.rundir import write_json
+
+
+@dataclass
+class Engine:
+    """How to run a study's trials (the ``--engine`` ... ``--resume`` flags)."""
+
+    name: str = "ray"  # "ray" or "serial"
+    address: str | None = None  # an existing Ray cluster; None: start one on this machine
+    cpus_per_trial: float = 1.0
+    gpus_per_trial: float = 0.0
+    max_failures: int = 2
+    resume: bool = False
+
+
+def run_trials(
+    study: str, jobs: list[dict], trial: Callable[[dict], dict], out: Path, engine: Engine
+) -> list[dict]:
+    """Every job's row, in job order."""
+    if engine.name == "serial":
+        return [trial(job) for job in jobs]
+    try:
+        import ray
+        from ray import tune
+    except ImportError:
+        raise ConfigError(
+            "Ray is not installed: pip install 'ihrl[sweep]', or --engine serial"
+        ) from None
+    ray.init(
+        address=engine.address,
+        num_cpus=None if engine.address else os.cpu_count(),
+        include_dashboard=False,
+        log_to_driver=False,
+        configure_logging=False,
+    )
+    try:
+        storage = str((Path(out) / "ray").resolve())
+        trainable = tune.with_resources(
+            _reporting(trial), {"cpu": engine.cpus_per_trial, "gpu": engine.gpus_per_trial}
+        )
+        path = os.path.join(storage, study)
+        if engine.resume and tune.Tuner.can_restore(path):
+            tuner = tune.Tuner.restore(path, trainable, resume_errored=True)
+        else:
+            tuner = tune.Tuner(
+                trainable,
+                param_space={"job": tune.grid_search(jobs)},
+                run_config=tune.RunConfig(
+                    name=study,
+                    storage_path=storage,
+                    failure_config=tune.FailureConfig(max_failures=engine.max_failures),
+                    verbose=0,
+                ),
+            )
+        results = tuner.fit()
+        failed = [r for r in results if r.error is not None]
+        if failed:
+            raise RuntimeError(f"{len(failed)} trial(s) failed after retries: {failed[0].error}")
+        rows = {_key(r.config["job"]): r.metrics["row"] for r in results}
+    finally:
+        ray.shutdown()
+    return [rows[_key(job)] for job in jobs]
+
+
+def new_study(out: Path, engine: Engine) -> str:
+    """The study's id (kept in ``OUT/study.json``): a resumed study keeps its own."""
+    import json
+    import uuid
+
+    path = Path(out) / "study.json"
+    if engine.resume and path.is_file():
+        return json.loads(path.read_text())["study"]
+    study = uuid.uuid4().hex
+    write_json(path, {"study": study})
+    return study
+
+
+def attempt(run_dir: Path, study: str, start: Callable, resume: Callable):
+    """A trial's training: resumed from its checkpoint when an earlier attempt of this same
+    study left one (a retried trial, a resumed study), otherwise started afresh."""
+    import json
+
+    marker = Path(run_dir) / "study.json"
+    ours = marker.is_file() and json.loads(marker.read_text()).get("study") == study
+    if ours and (Path(run_dir) / "checkpoint" / "state.json").is_file():
+        return resume(run_dir)
+    training = start()
+    write_json(marker, {"study": study})
+    return training
+
+
+def _key(job: dict) -> str:
+    return repr(sorted(job.items()))
+
+
+def _reporting(trial: Callable[[dict], dict]):
+    def run(config: dict) -> None:
+        from ray import tune
+
+        tune.report({"row": trial(config["job"])})
+
+    run.__name__ = getattr(trial, "__name__", "trial")
+    return run

@@ -1,0 +1,93 @@
+"""The Ray Tune engine: same rows as serial, a real multi-node cluster through an address,
+retries of a killed trial, and a resumed study that re-runs only what did not finish."""
+
+import json
+import os
+import signal
+import threading
+import time
+from pathlib import Path
+
+import pytest
+
+ray = pytest.importorskip("ray")
+
+from experiments.engine import Engine, new_study, run_trials  # noqa: E402
+from experiments.reproduce import grid_trial  # noqa: E402
+
+FAST = {"steps": 300, "eval_every": 50, "solved_patience": 0, "n_envs": 8}
+
+
+def jobs(out: Path, study: str, seeds=(0, 1)) -> list[dict]:
+    base = {"out": str(out), "study": study, "budget": 5, "generalize": False}
+    return [{**base, "config": "open_4goals", "seed": s, "overrides": FAST} for s in seeds]
+
+
+def strip(row: dict) -> dict:
+    return {k: v for k, v in row["train"].items() if k != "wall_clock_s"}
+
+
+def test_ray_on_a_two_node_cluster_gives_the_serial_rows(tmp_path):
+    from ray.cluster_utils import Cluster
+
+    cluster = Cluster(initialize_head=True, head_node_args={"num_cpus": 1})
+    cluster.add_node(num_cpus=1)
+    try:
+        engine = Engine(address=cluster.address)
+        rows = run_trials("t", jobs(tmp_path / "ray", "a"), grid_trial, tmp_path / "ray", engine)
+    finally:
+        cluster.shutdown()
+    serial = run_trials(
+        "t", jobs(tmp_path / "serial", "b"), grid_trial, tmp_path / "serial", Engine("serial")
+    )
+    assert [strip(r) for r in rows] == [strip(r) for r in serial]
+    assert (tmp_path / "ray" / "open_4goals" / "seed1" / "metrics.json").is_file()
+
+
+def kill_first_writer(run_dir: Path, killed: list) -> None:
+    """Kill the process that holds ``run_dir``'s lock once its first checkpoint is written."""
+    deadline = time.monotonic() + 120
+    while time.monotonic() < deadline:
+        lock, ckpt = run_dir / "run.lock", run_dir / "checkpoint" / "state.json"
+        if ckpt.is_file() and lock.is_file() and lock.read_text().strip():
+            os.kill(int(lock.read_text()), signal.SIGKILL)
+            killed.append(True)
+            return
+        time.sleep(0.05)
+
+
+def test_a_killed_trial_is_retried_and_resumes_its_run(tmp_path):
+    out, killed = tmp_path / "study", []
+    job = jobs(out, "c", seeds=(0,))
+    watcher = threading.Thread(
+        target=kill_first_writer, args=(out / "open_4goals" / "seed0", killed)
+    )
+    watcher.start()
+    rows = run_trials("t", job, grid_trial, out, Engine(max_failures=2))
+    watcher.join()
+    assert killed and rows[0]["train"]["env_steps"] == 300 * 8
+    serial = run_trials(
+        "t", jobs(tmp_path / "s", "d", seeds=(0,)), grid_trial, tmp_path / "s", Engine("serial")
+    )
+    assert strip(rows[0]) == strip(serial[0])  # the resumed run ends where an unbroken one does
+
+
+def test_a_resumed_study_runs_only_the_unfinished_trials(tmp_path):
+    out, killed = tmp_path / "study", []
+    engine = Engine(max_failures=0)
+    study = new_study(out, engine)
+    watcher = threading.Thread(
+        target=kill_first_writer, args=(out / "open_4goals" / "seed1", killed)
+    )
+    watcher.start()
+    with pytest.raises(RuntimeError, match="failed after retries"):
+        run_trials("t", jobs(out, study), grid_trial, out, engine)
+    watcher.join()
+    done = out / "open_4goals" / "seed0" / "metrics.json"
+    finished_at = done.stat().st_mtime_ns
+    engine.resume = True
+    assert new_study(out, engine) == study
+    rows = run_trials("t", jobs(out, study), grid_trial, out, engine)
+    assert done.stat().st_mtime_ns == finished_at  # the finished trial was not run again
+    assert [r["seed"] for r in rows] == [0, 1]
+    assert json.loads((out / "open_4goals" / "seed1" / "metrics.json").read_text())
