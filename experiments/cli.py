@@ -31,6 +31,10 @@ def cmd_bench(args: argparse.Namespace) -> None:
         from experiments import bench_cli
 
         bench_cli.run(Path(args.out))
+    elif args.world == "engine":
+        from experiments import bench_engine
+
+        bench_engine.run(Path(args.out))
     elif args.world == "grid":
         from experiments import bench_grid
 
@@ -69,8 +73,9 @@ def build_parser() -> argparse.ArgumentParser:
     bench = command_parser(sub, "bench", "speed benchmarks against a baseline, written to JSON")
     bench.add_argument(
         "world",
-        choices=["grid", "point-maze", "cli"],
-        help="grid / point-maze: env and learner speed; cli: start-up time and memory",
+        choices=["grid", "point-maze", "cli", "engine"],
+        help="grid / point-maze: env and learner speed; cli: start-up time and memory; "
+        "engine: the grid reproduction through Ray Tune against serial",
     )
     bench.add_argument("--maze", help="maze to step (default: four_rooms / u_maze)")
     bench.add_argument("--out", default="runs/bench", help="directory of the JSON result")

@@ -129,9 +129,24 @@ def cmd_sweep(args: argparse.Namespace) -> None:
     from experiments import sweep
 
     config_path(args.config)
+    out = Path(args.out or f"runs/sweep-{args.config}")
+    if args.search:
+        if not args.space:
+            raise ConfigError("--search needs --space FILE.toml (the config keys to search)")
+        sweep.run_search(
+            args.config,
+            out,
+            Path(args.space),
+            args.search,
+            args.samples,
+            args.methods[0],
+            engine=engine_of(args),
+            results=args.results,
+        )
+        return
     sweep.run(
         args.config,
-        Path(args.out or f"runs/sweep-{args.config}"),
+        out,
         seeds=args.seeds,
         methods=tuple(args.methods),
         adapt_steps=args.adapt_steps,
@@ -291,7 +306,7 @@ def add_generalize_commands(sub: argparse._SubParsersAction) -> None:
 
 
 def add_study_commands(sub: argparse._SubParsersAction) -> None:
-    sw = command_parser(sub, "sweep", "a neural config over seeds and methods, with adaptation")
+    sw = command_parser(sub, "sweep", "a config over seeds and methods (or a search), any world")
     sw.add_argument("config", help="shipped config name or TOML file")
     sw.add_argument("--seeds", type=at_least(1), default=3, help="seeds per method (0, 1, ...)")
     sw.add_argument(
@@ -304,6 +319,15 @@ def add_study_commands(sub: argparse._SubParsersAction) -> None:
     sw.add_argument("--adapt-steps", type=at_least(0), default=10_000, help="0: no adaptation")
     sw.add_argument("--out", help="output directory (default: runs/sweep-CONFIG)")
     sw.add_argument("--results", metavar="FILE.json", help="also write the summary here (+ .md)")
+    sw.add_argument(
+        "--search",
+        choices=["random", "optuna"],
+        help="a hyper-parameter search instead of the seed sweep (ASHA stops weak trials)",
+    )
+    sw.add_argument("--samples", type=at_least(1), default=8, help="--search: configurations")
+    sw.add_argument(
+        "--space", metavar="FILE.toml", help="--search: key = {uniform = [lo, hi]} per config key"
+    )
     add_engine_args(sw)
     sw.set_defaults(func=cmd_sweep)
 

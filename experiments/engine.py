@@ -106,15 +106,113 @@ def attempt(run_dir: Path, study: str, start: Callable, resume: Callable):
     return training
 
 
+def trial_dir(job: dict, *parts: str) -> Path:
+    """``OUT/CONFIG/.../seedS`` (``-SAMPLE`` in a search): a config file's stem names it."""
+    name = f"seed{job['seed']}" + (f"-{job['sample']}" if "sample" in job else "")
+    return Path(job["out"]).joinpath(Path(job["config"]).stem, *parts, name)
+
+
 def _key(job: dict) -> str:
     return repr(sorted(job.items()))
 
 
-def _reporting(trial: Callable[[dict], dict]):
+def _reporting(trial: Callable[..., dict]):
+    """The trial as a Tune function: every evaluation row is reported (``win_rate`` at
+    ``env_steps``, what ASHA stops on), then the trial's own row."""
+
     def run(config: dict) -> None:
         from ray import tune
 
-        tune.report({"row": trial(config["job"])})
+        job = {**config["job"]}
+        if "overrides" in config:  # a search: every sample gets its own run directory
+            job["overrides"] = {**job.get("overrides", {}), **config["overrides"]}
+            job["sample"] = tune.get_context().get_trial_id()
+
+        def report(row: dict) -> None:
+            tune.report({"win_rate": row["win_rate"], "env_steps": row["env_steps"]})
+
+        row = trial(job, report)
+        tune.report({"row": row, "win_rate": _final_win_rate(row)})
 
     run.__name__ = getattr(trial, "__name__", "trial")
     return run
+
+
+def _final_win_rate(row: dict) -> float:
+    summary = row.get("train") or row.get("summary") or {}
+    return float(summary.get("train_win_rate", 0.0))
+
+
+SPACES = ("uniform", "loguniform", "randint", "choice")
+
+
+def read_space(path: Path, fields: set[str]) -> dict:
+    """A search space TOML: ``key = {uniform = [low, high]}`` (or ``loguniform``, ``randint``,
+    ``choice = [values]``) for any config key, as Tune distributions."""
+    import tomllib
+
+    try:
+        from ray import tune
+    except ImportError:
+        raise ConfigError("--search needs Ray: pip install 'ihrl[sweep]'") from None
+    try:
+        raw = tomllib.loads(Path(path).read_text())
+    except (OSError, tomllib.TOMLDecodeError) as exc:
+        raise ConfigError(f"cannot read search space {str(path)!r}: {exc}") from None
+    space = {}
+    for key, spec in raw.items():
+        if key not in fields:
+            raise ConfigError(f"search space key {key!r} is not a config key")
+        if not (isinstance(spec, dict) and len(spec) == 1 and next(iter(spec)) in SPACES):
+            raise ConfigError(f"search space {key!r}: write {key} = {{uniform = [low, high]}} ...")
+        kind, args = next(iter(spec.items()))
+        space[key] = getattr(tune, kind)(args) if kind == "choice" else getattr(tune, kind)(*args)
+    return space
+
+
+def search(
+    study: str,
+    job: dict,
+    space: dict,
+    trial: Callable[..., dict],
+    out: Path,
+    engine: Engine,
+    algorithm: str,
+    samples: int,
+) -> tuple[dict, list[dict]]:
+    """``samples`` configurations drawn from ``space`` (random, or Optuna's TPE), stopped early
+    by ASHA on evaluation success; returns the best overrides and every finished row."""
+    import ray
+    from ray import tune
+    from ray.tune.schedulers import ASHAScheduler
+
+    ray.init(address=engine.address, include_dashboard=False, log_to_driver=False)
+    try:
+        search_alg = None
+        if algorithm == "optuna":
+            from ray.tune.search.optuna import OptunaSearch
+
+            search_alg = OptunaSearch(seed=0)
+        tuner = tune.Tuner(
+            tune.with_resources(_reporting(trial), {"cpu": engine.cpus_per_trial}),
+            param_space={"job": job, "overrides": space},
+            tune_config=tune.TuneConfig(
+                metric="win_rate",
+                mode="max",
+                num_samples=samples,
+                search_alg=search_alg,
+                scheduler=ASHAScheduler(time_attr="training_iteration", grace_period=2),
+            ),
+            run_config=tune.RunConfig(
+                name=study,
+                storage_path=str((Path(out) / "ray").resolve()),
+                failure_config=tune.FailureConfig(max_failures=engine.max_failures),
+                verbose=0,
+            ),
+        )
+        results = tuner.fit()
+        best = results.get_best_result(metric="win_rate", mode="max")
+        rows = [r.metrics["row"] for r in results if r.error is None and "row" in r.metrics]
+        return dict(best.config["overrides"]), rows
+    finally:
+        ray.shutdown()

@@ -10,7 +10,7 @@ from __future__ import annotations
 import time
 from pathlib import Path
 
-from experiments.engine import Engine, attempt, new_study, run_trials
+from experiments.engine import Engine, attempt, new_study, run_trials, trial_dir
 from experiments.rundir import prepare_out_dir, write_results
 from experiments.stats import aggregate, cell
 
@@ -32,7 +32,7 @@ GEN_METRICS = (
 )
 
 
-def grid_trial(job: dict) -> dict:
+def grid_trial(job: dict, report=None) -> dict:
     """One (config, seed): train (or resume) its run directory, then the generalisation
     protocol for the 4-goal configs; returns the row the tables are made of."""
     import torch
@@ -48,14 +48,14 @@ def grid_trial(job: dict) -> dict:
     config.seed = seed
     for key, value in job.get("overrides", {}).items():  # a search's sampled values
         setattr(config, key, value)
-    run_dir = Path(job["out"]) / name / f"seed{seed}"
+    run_dir = trial_dir(job)
     training = attempt(
         run_dir,
         job["study"],
         lambda: train_grid.start(config, run_dir, overwrite=True),  # the study's own runs
         train_grid.resume,
     )
-    summary = train_grid.run(training, run_dir, progress=False)
+    summary = train_grid.run(training, run_dir, progress=False, on_row=report)
     write_artifacts(training, summary, run_dir)
     summary["mi_over_log_k"] = summary["mutual_information_nats"] / max(
         summary["mutual_information_max_nats"], 1e-12

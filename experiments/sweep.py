@@ -10,7 +10,16 @@ from __future__ import annotations
 import time
 from pathlib import Path
 
-from experiments.engine import Engine, attempt, new_study, run_trials
+from experiments.engine import (
+    Engine,
+    attempt,
+    new_study,
+    read_space,
+    run_trials,
+    search,
+    trial_dir,
+)
+from experiments.reproduce import grid_trial
 from experiments.rundir import prepare_out_dir, write_results
 from experiments.stats import aggregate, cell
 
@@ -25,7 +34,7 @@ METRICS = (
 )
 
 
-def neural_trial(job: dict) -> dict:
+def neural_trial(job: dict, report=None) -> dict:
     """One (method, seed) of a neural config: train (or resume) its run directory, then the
     held-out adaptation; returns its row."""
     from experiments import generalize_neural, train_neural
@@ -35,14 +44,16 @@ def neural_trial(job: dict) -> dict:
 
     config = build_config(NeuralConfig, config_path(job["config"]), None)
     config.method, config.seed = job["method"], job["seed"]
-    run_dir = Path(job["out"]) / job["method"] / f"seed{job['seed']}"
+    for key, value in job.get("overrides", {}).items():  # a search's sampled values
+        setattr(config, key, value)
+    run_dir = trial_dir(job, job["method"])
     training = attempt(
         run_dir,
         job["study"],
         lambda: train_neural.start(config, run_dir, overwrite=True),  # the study's own runs
         train_neural.resume,
     )
-    summary = train_neural.run(training, run_dir, progress=False)
+    summary = train_neural.run(training, run_dir, progress=False, on_row=report)
     write_artifacts(training, summary, run_dir)
     mi = summary["mutual_information_nats"]
     summary["mi_over_log_k"] = None if mi is None else mi / summary["mutual_information_max_nats"]
@@ -66,9 +77,32 @@ def markdown(name: str, rows: list[dict], adapt_steps: int) -> str:
     ]
     for method in dict.fromkeys(r["method"] for r in rows):
         sel = [r["summary"] for r in rows if r["method"] == method]
-        cells = [cell(aggregate([s[m] for s in sel])) for m in METRICS]
+        cells = [cell(aggregate([s.get(m) for s in sel])) for m in METRICS]
         lines.append(f"| {method} | {len(sel)} | " + " | ".join(cells) + " |")
     return "\n".join(lines) + "\n"
+
+
+def is_grid_config(name: str) -> bool:
+    """A shipped config or TOML file without a ``world`` key is a tabular grid config."""
+    import tomllib
+
+    from experiments.settings import config_path
+
+    return "world" not in tomllib.loads(config_path(name).read_text())
+
+
+def grid_row(job: dict, report=None) -> dict:
+    """A tabular grid trial in the sweep's row format (method ``ihrl``, its summary)."""
+    row = grid_trial(job, report)
+    return {"method": "ihrl", "seed": job["seed"], "summary": row["train"]}
+
+
+def trial_of(name: str, out: Path, adapt_steps: int, study: str) -> tuple[dict, object]:
+    """The base job and the trial function of a config's world."""
+    base = {"config": name, "out": str(out), "study": study}
+    if is_grid_config(name):
+        return {**base, "generalize": False, "budget": 1}, grid_row
+    return {**base, "adapt_steps": adapt_steps}, neural_trial
 
 
 def run(
@@ -80,23 +114,74 @@ def run(
     engine: Engine | None = None,
     results: Path | None = None,
 ) -> list[dict]:
+    """Every (method, seed) of a config; a grid config trains the tabular hierarchy only."""
     prepare_out_dir(out)
     engine = engine or Engine()
     study = new_study(out, engine)
-    base = {"config": name, "out": str(out), "adapt_steps": adapt_steps, "study": study}
+    base, trial = trial_of(name, out, adapt_steps, study)
+    if trial is grid_row:
+        methods = ("ihrl",)
     jobs = [{**base, "method": m, "seed": s} for m in methods for s in range(seeds)]
     started = time.perf_counter()
-    rows = run_trials("sweep", jobs, neural_trial, out, engine)
+    rows = run_trials("sweep", jobs, trial, out, engine)
+    write_study(name, out, rows, adapt_steps, time.perf_counter() - started, results)
+    return rows
+
+
+def write_study(name, out, rows, adapt_steps, wall, results, extra=None) -> None:
     table = markdown(name, rows, adapt_steps)
     methods_stats = {
         method: {
-            m: aggregate([r["summary"][m] for r in rows if r["method"] == method]) for m in METRICS
+            m: aggregate([r["summary"].get(m) for r in rows if r["method"] == method])
+            for m in METRICS
         }
         for method in dict.fromkeys(r["method"] for r in rows)
     }
-    wall = time.perf_counter() - started
-    summary = {"aggregates": methods_stats, "rows": rows, "wall_clock_s": wall}
+    summary = {"aggregates": methods_stats, "rows": rows, "wall_clock_s": wall, **(extra or {})}
     write_results(out, results, summary, table)
     print(table)
     print(f"written {out / 'summary.md'} in {wall:.0f} s")
-    return rows
+
+
+def run_search(
+    name: str,
+    out: Path,
+    space_file: Path,
+    algorithm: str = "random",
+    samples: int = 8,
+    method: str = "ihrl",
+    engine: Engine | None = None,
+    results: Path | None = None,
+) -> dict:
+    """A hyper-parameter search over ``space_file``'s config keys (seed 0), ASHA stopping on
+    evaluation success; writes ``OUT/best.toml``, a config for ``ihrl train --config``."""
+    import dataclasses
+
+    from experiments.config import build_config
+    from experiments.settings import GridConfig, NeuralConfig, config_path
+
+    prepare_out_dir(out)
+    engine = engine or Engine()
+    study = new_study(out, engine)
+    base, trial = trial_of(name, out, 0, study)
+    cls = GridConfig if trial is grid_row else NeuralConfig
+    space = read_space(space_file, {f.name for f in dataclasses.fields(cls)})
+    started = time.perf_counter()
+    job = {**base, "method": method, "seed": 0}
+    best, rows = search("search", job, space, trial, out, engine, algorithm, samples)
+    config = dataclasses.asdict(build_config(cls, config_path(name), None))
+    write_toml(out / "best.toml", {**config, **best})
+    extra = {"best_overrides": best, "algorithm": algorithm, "samples": samples}
+    write_study(name, out, rows, 0, time.perf_counter() - started, results, extra)
+    print(f"best config: {out / 'best.toml'} ({best})")
+    return best
+
+
+def write_toml(path: Path, values: dict) -> None:
+    """A flat config as TOML (numbers, strings, booleans, lists of them)."""
+    import json
+
+    from experiments.rundir import atomic_write_bytes
+
+    lines = [f"{key} = {json.dumps(value)}" for key, value in values.items() if value is not None]
+    atomic_write_bytes(path, ("\n".join(lines) + "\n").encode())

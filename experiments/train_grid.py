@@ -236,9 +236,10 @@ def run(
     run_dir: Path,
     progress: bool = True,
     stop_at: int | None = None,
+    on_row=None,
 ) -> dict | None:
     """Train until solved or at the step cap, evaluating and checkpointing every
-    ``eval_every`` steps.
+    ``eval_every`` steps (``on_row(row)`` sees each evaluation: a search's early stopping).
 
     ``stop_at`` ends the call early after a checkpoint (as an interruption would).
     """
@@ -262,6 +263,8 @@ def run(
         append_jsonl(run_dir / "metrics.jsonl", row)
         log.row(row, row["env_steps"])
         checkpoint.save(run_dir, KIND, training.state())
+        if on_row is not None:
+            on_row(row)
         bar.update(row["iteration"] - bar.n)
         bar.set_postfix(win=f"{row['win_rate']:.2f}", mi=f"{row['mutual_information_nats']:.2f}")
         if stop_at is not None and training.iteration >= stop_at and not training.finished:

@@ -261,8 +261,10 @@ def run(
     run_dir: Path,
     progress: bool = True,
     stop_at: int | None = None,
+    on_row=None,
 ) -> dict | None:
-    """Train to ``config.steps``; ``stop_at`` ends early after a checkpoint (an interruption)."""
+    """Train to ``config.steps``; ``stop_at`` ends early after a checkpoint (an interruption);
+    ``on_row(row)`` sees each evaluation (a search's early stopping)."""
     c = training.config
     remaining = c.steps - training.env_steps
     if remaining > 0:
@@ -288,6 +290,8 @@ def run(
             log.row(row, t)
             training.model.logger.dump(t)
             training.save(run_dir)
+            if on_row is not None:
+                on_row(row)
             started = time.perf_counter()
             bar.update(t - bar.n)
             bar.set_postfix(win=f"{row['win_rate']:.2f}")

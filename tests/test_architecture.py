@@ -32,6 +32,7 @@ LAYERS = [
         "experiments.bench_cli",
     ],
     ["experiments.reproduce", "experiments.sweep"],
+    ["experiments.bench_engine"],
     ["experiments.commands"],
     ["experiments.cli"],
 ]

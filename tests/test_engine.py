@@ -91,3 +91,27 @@ def test_a_resumed_study_runs_only_the_unfinished_trials(tmp_path):
     assert done.stat().st_mtime_ns == finished_at  # the finished trial was not run again
     assert [r["seed"] for r in rows] == [0, 1]
     assert json.loads((out / "open_4goals" / "seed1" / "metrics.json").read_text())
+
+
+def test_a_search_writes_a_best_config_that_trains(tmp_path):
+    from experiments.cli import main
+
+    corridor = tmp_path / "corridor.txt"
+    corridor.write_text("#########\n#G..S..G#\n#########\n")
+    config = tmp_path / "corridor.toml"
+    config.write_text(
+        f'maze = "{corridor}"\ncodes = 2\nn_envs = 8\nsteps = 200\neval_every = 50\n'
+        "solved_patience = 0\n"
+    )
+    space = tmp_path / "space.toml"
+    space.write_text("beta = {loguniform = [0.001, 0.1]}\nlam = {uniform = [0.0, 0.2]}\n")
+    out = tmp_path / "search"
+    argv = ["sweep", str(config), "--search", "random", "--samples", "3", "--space", str(space)]
+    assert main([*argv, "--out", str(out)]) == 0
+    best = out / "best.toml"
+    text = best.read_text()
+    assert "beta = " in text and "lam = " in text and "codes = 2" in text
+    summary = json.loads((out / "summary.json").read_text())
+    assert set(summary["best_overrides"]) == {"beta", "lam"} and summary["samples"] == 3
+    run = tmp_path / "best-run"
+    assert main(["train", "grid", "--config", str(best), "--no-progress", "--out", str(run)]) == 0
