@@ -15,7 +15,7 @@ from experiments.rundir import prepare_out_dir, write_json
 
 def _strip(value):
     if isinstance(value, dict):
-        return {k: _strip(v) for k, v in value.items() if k != "wall_clock_s"}
+        return {k: _strip(v) for k, v in value.items() if k not in ("wall_clock_s", "run_dir")}
     if isinstance(value, list):
         return [_strip(v) for v in value]
     return value

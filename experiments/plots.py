@@ -305,3 +305,35 @@ def solve_heatmaps(spec: MazeSpec, result: dict, budget: int, path: Path) -> Non
     fig.colorbar(im, ax=axes[0].tolist(), fraction=0.03)
     fig.savefig(path, dpi=110)
     plt.close(fig)
+
+
+def study_curves(runs: dict[str, list[Path]], path: Path, metric: str = "win_rate") -> None:
+    """Per method, ``metric`` over env steps across its runs' ``metrics.jsonl``: the IQM and
+    its 95 % bootstrap band at every evaluation all the method's runs reached."""
+    import json
+
+    from experiments.stats import aggregate
+
+    fig, ax = plt.subplots(figsize=(6, 3.6))
+    for method, dirs in runs.items():
+        histories = [
+            [json.loads(line) for line in (d / "metrics.jsonl").read_text().splitlines()]
+            for d in dirs
+        ]
+        steps = sorted(set.intersection(*({r["env_steps"] for r in h} for h in histories)))
+        if not steps:
+            continue
+        stats = [
+            aggregate([next(r[metric] for r in h if r["env_steps"] == t) for h in histories])
+            for t in steps
+        ]
+        iqm = [s["iqm"] for s in stats]
+        low, high = ([s["ci"][i] for s in stats] for i in (0, 1))
+        colour = METHOD_COLOURS.get(method)
+        ax.plot(steps, iqm, color=colour, label=f"{method} (IQM, {len(dirs)} runs)")
+        ax.fill_between(steps, low, high, color=colour, alpha=0.2)
+    ax.set(xlabel="env steps", ylabel=metric.replace("_", " "), ylim=(-0.02, 1.02))
+    ax.legend(fontsize=8)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)

@@ -60,7 +60,7 @@ def grid_trial(job: dict, report=None) -> dict:
     summary["mi_over_log_k"] = summary["mutual_information_nats"] / max(
         summary["mutual_information_max_nats"], 1e-12
     )
-    row = {"config": name, "seed": seed, "train": summary}
+    row = {"config": name, "seed": seed, "train": summary, "run_dir": str(run_dir)}
     if job["generalize"]:
         gen = GeneralizeConfig(budget=job["budget"])
         result = generalize_grid.run_protocol(training, gen, run_dir / "generalize")
@@ -147,6 +147,12 @@ def run(
     wall = time.perf_counter() - started
     summary = {"aggregates": stats, "rows": rows, "wall_clock_s": wall, "engine": engine.name}
     write_results(out, results, summary, table)
+    from experiments.plots import study_curves
+
+    runs: dict[str, list[Path]] = {}
+    for r in rows:
+        runs.setdefault(r["config"], []).append(Path(r["run_dir"]))
+    study_curves(runs, out / "learning_curves.png")
     print(table)
     print(f"written {out / 'summary.md'} in {wall:.0f} s")
     return rows

@@ -64,7 +64,12 @@ def neural_trial(job: dict, report=None) -> dict:
         summary["heldout_after_adapt"] = result["final_success"]
     else:
         summary["heldout_zero_shot"] = summary["heldout_after_adapt"] = None
-    return {"method": job["method"], "seed": job["seed"], "summary": summary}
+    return {
+        "method": job["method"],
+        "seed": job["seed"],
+        "summary": summary,
+        "run_dir": str(run_dir),
+    }
 
 
 def markdown(name: str, rows: list[dict], adapt_steps: int) -> str:
@@ -94,7 +99,12 @@ def is_grid_config(name: str) -> bool:
 def grid_row(job: dict, report=None) -> dict:
     """A tabular grid trial in the sweep's row format (method ``ihrl``, its summary)."""
     row = grid_trial(job, report)
-    return {"method": "ihrl", "seed": job["seed"], "summary": row["train"]}
+    return {
+        "method": "ihrl",
+        "seed": job["seed"],
+        "summary": row["train"],
+        "run_dir": row["run_dir"],
+    }
 
 
 def trial_of(name: str, out: Path, adapt_steps: int, study: str) -> tuple[dict, object]:
@@ -139,6 +149,12 @@ def write_study(name, out, rows, adapt_steps, wall, results, extra=None) -> None
     }
     summary = {"aggregates": methods_stats, "rows": rows, "wall_clock_s": wall, **(extra or {})}
     write_results(out, results, summary, table)
+    from experiments.plots import study_curves
+
+    runs: dict[str, list[Path]] = {}
+    for r in rows:
+        runs.setdefault(r["method"], []).append(Path(r["run_dir"]))
+    study_curves(runs, out / "learning_curves.png")
     print(table)
     print(f"written {out / 'summary.md'} in {wall:.0f} s")
 

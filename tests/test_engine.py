@@ -27,21 +27,41 @@ def strip(row: dict) -> dict:
     return {k: v for k, v in row["train"].items() if k != "wall_clock_s"}
 
 
-def test_ray_on_a_two_node_cluster_gives_the_serial_rows(tmp_path):
+def tiny_grid_config(tmp_path: Path) -> Path:
+    corridor = tmp_path / "corridor.txt"
+    corridor.write_text("#########\n#G..S..G#\n#########\n")
+    config = tmp_path / "corridor.toml"
+    config.write_text(
+        f'maze = "{corridor}"\ncodes = 2\nn_envs = 8\nsteps = 200\neval_every = 50\n'
+        "solved_patience = 0\n"
+    )
+    return config
+
+
+def test_a_sweep_through_address_on_a_two_node_cluster_gives_the_serial_rows(tmp_path):
     from ray.cluster_utils import Cluster
 
+    from experiments.cli import main
+
+    config = tiny_grid_config(tmp_path)
+    sweep = ["sweep", str(config), "--seeds", "2", "--adapt-steps", "0"]
     cluster = Cluster(initialize_head=True, head_node_args={"num_cpus": 1})
     cluster.add_node(num_cpus=1)
     try:
-        engine = Engine(address=cluster.address)
-        rows = run_trials("t", jobs(tmp_path / "ray", "a"), grid_trial, tmp_path / "ray", engine)
+        assert main([*sweep, "--address", cluster.address, "--out", str(tmp_path / "ray")]) == 0
     finally:
         cluster.shutdown()
-    serial = run_trials(
-        "t", jobs(tmp_path / "serial", "b"), grid_trial, tmp_path / "serial", Engine("serial")
+    assert main([*sweep, "--engine", "serial", "--out", str(tmp_path / "serial")]) == 0
+    ray_rows, serial_rows = (
+        json.loads((tmp_path / name / "summary.json").read_text())["rows"]
+        for name in ("ray", "serial")
     )
-    assert [strip(r) for r in rows] == [strip(r) for r in serial]
-    assert (tmp_path / "ray" / "open_4goals" / "seed1" / "metrics.json").is_file()
+    strip = [{k: v for k, v in r["summary"].items() if k != "wall_clock_s"} for r in ray_rows]
+    assert strip == [
+        {k: v for k, v in r["summary"].items() if k != "wall_clock_s"} for r in serial_rows
+    ]
+    assert (tmp_path / "ray" / "corridor" / "seed1" / "metrics.json").is_file()
+    assert (tmp_path / "ray" / "learning_curves.png").is_file()  # IQM and bootstrap band
 
 
 def kill_first_writer(run_dir: Path, killed: list) -> None:
@@ -96,13 +116,7 @@ def test_a_resumed_study_runs_only_the_unfinished_trials(tmp_path):
 def test_a_search_writes_a_best_config_that_trains(tmp_path):
     from experiments.cli import main
 
-    corridor = tmp_path / "corridor.txt"
-    corridor.write_text("#########\n#G..S..G#\n#########\n")
-    config = tmp_path / "corridor.toml"
-    config.write_text(
-        f'maze = "{corridor}"\ncodes = 2\nn_envs = 8\nsteps = 200\neval_every = 50\n'
-        "solved_patience = 0\n"
-    )
+    config = tiny_grid_config(tmp_path)
     space = tmp_path / "space.toml"
     space.write_text("beta = {loguniform = [0.001, 0.1]}\nlam = {uniform = [0.0, 0.2]}\n")
     out = tmp_path / "search"
