@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import math
+import os
 import tomllib
 import types
 import typing
@@ -89,6 +90,17 @@ def _optional_base(kind):
     if typing.get_origin(kind) in (typing.Union, types.UnionType):
         return next(a for a in typing.get_args(kind) if a is not type(None))
     return kind
+
+
+def check_memory(need_bytes: float, what: str, fix: str) -> None:
+    """Refuse, before anything is allocated, ``what`` needing more than the memory limit
+    (``IHRL_MEMORY_LIMIT_GB``, default 8), naming the estimate, the limit and the fix."""
+    limit = float(os.environ.get("IHRL_MEMORY_LIMIT_GB", "8")) * 2**30
+    if need_bytes > limit:
+        raise ConfigError(
+            f"{what} needs about {need_bytes / 2**30:.3g} GiB, over the {limit / 2**30:.3g} GiB "
+            f"limit; {fix} (or raise IHRL_MEMORY_LIMIT_GB)"
+        )
 
 
 def build_config(

@@ -307,12 +307,17 @@ def solve_heatmaps(spec: MazeSpec, result: dict, budget: int, path: Path) -> Non
     plt.close(fig)
 
 
-def study_curves(runs: dict[str, list[Path]], path: Path, metric: str = "win_rate") -> None:
-    """Per method, ``metric`` over env steps across its runs' ``metrics.jsonl``: the IQM and
-    its 95 % bootstrap band at every evaluation all the method's runs reached."""
+def study_curves(rows: list[dict], group: str, path: Path, metric: str = "win_rate") -> None:
+    """Per ``row[group]`` (a method, a config), ``metric`` over env steps across its runs'
+    ``metrics.jsonl``: the IQM and its 95 % bootstrap band at every evaluation all of them
+    reached."""
     import json
 
     from experiments.stats import aggregate
+
+    runs: dict[str, list[Path]] = {}
+    for row in rows:
+        runs.setdefault(row[group], []).append(Path(row["run_dir"]))
 
     fig, ax = plt.subplots(figsize=(6, 3.6))
     for method, dirs in runs.items():

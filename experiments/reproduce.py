@@ -149,10 +149,7 @@ def run(
     write_results(out, results, summary, table)
     from experiments.plots import study_curves
 
-    runs: dict[str, list[Path]] = {}
-    for r in rows:
-        runs.setdefault(r["config"], []).append(Path(r["run_dir"]))
-    study_curves(runs, out / "learning_curves.png")
+    study_curves(rows, "config", out / "learning_curves.png")
     print(table)
     print(f"written {out / 'summary.md'} in {wall:.0f} s")
     return rows

@@ -9,8 +9,9 @@ import shutil
 from pathlib import Path
 from typing import Any
 
+from experiments import checkpoint
 from experiments.checkpoint import FORMAT_VERSION, fsync_dir
-from experiments.config import ConfigError
+from experiments.config import ConfigError, from_dict
 
 MANIFEST = "manifest.json"
 KINDS = ("grid", "neural")
@@ -141,6 +142,23 @@ def begin_run(out: Path, config, kind: str, overwrite: bool = False) -> None:
     manifest = {"kind": kind, "format_version": FORMAT_VERSION, "ihrl": package_version()}
     write_json(out / MANIFEST, manifest)
     write_json(out / "config.json", dataclasses.asdict(config))
+
+
+def start_run(make, config, out: Path, kind: str, overwrite: bool = False):
+    """``make(config)`` first (every check, nothing written yet), then the run directory."""
+    training = make(config)
+    begin_run(out, config, kind, overwrite)
+    return training
+
+
+def load_run_of(make, cls: type, run_dir: Path, kind: str, overrides: dict | None = None):
+    """Rebuild a ``kind`` run from its ``config.json`` (with ``overrides``) and give it its
+    newest checkpoint, read as data; a bad checkpoint fails before the build."""
+    config = from_dict(cls, {**read_config(run_dir, kind), **(overrides or {})})
+    state, ckpt = checkpoint.load(Path(run_dir), kind)
+    training = make(config)
+    training.load_state(state, ckpt)
+    return training
 
 
 def resume_run(run_dir: Path, load_run, steps: int | None = None):

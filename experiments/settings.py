@@ -7,14 +7,13 @@ validates every value from these classes before torch, SB3, MuJoCo or rerun are 
 
 from __future__ import annotations
 
-import os
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Literal
 
 from agents.params import NeuralParams, TabularParams, param
 from envs.maze import DEFAULT_MAZE, MazeSpec, load_maze
-from experiments.config import ConfigError
+from experiments.config import ConfigError, check_memory
 from experiments.worlds import WorldSettings
 
 World = Literal["grid", "point-maze", "point-arena", "hand"]
@@ -106,14 +105,11 @@ class GridConfig(TabularParams):
         """Refuse, with the estimate, a maze and code count whose tables will not fit: the
         master's Q[s, g, followed code, code] and the BFS table grow with states squared."""
         s, k = spec.n_states, self.codes
-        need = 8 * (s * s * (k + 1) * k + s * s + 2 * s * k * 4)
-        limit = float(os.environ.get("IHRL_MEMORY_LIMIT_GB", "8")) * 2**30
-        if need > limit:
-            raise ConfigError(
-                f"maze {spec.name!r} ({s} free cells) with {k} codes needs about "
-                f"{need / 2**30:.1f} GiB of tables, over the {limit / 2**30:.0f} GiB limit; use "
-                "fewer codes or a smaller maze (or raise IHRL_MEMORY_LIMIT_GB)"
-            )
+        check_memory(
+            8 * (s * s * (k + 1) * k + s * s + 2 * s * k * 4),
+            f"maze {spec.name!r} ({s} free cells) with {k} codes",
+            "use fewer codes or a smaller maze",
+        )
 
     def step_cap(self, spec: MazeSpec) -> int:
         """The training budget: ``steps``, or one that grows with the maze."""

@@ -151,10 +151,7 @@ def write_study(name, out, rows, adapt_steps, wall, results, extra=None) -> None
     write_results(out, results, summary, table)
     from experiments.plots import study_curves
 
-    runs: dict[str, list[Path]] = {}
-    for r in rows:
-        runs.setdefault(r["method"], []).append(Path(r["run_dir"]))
-    study_curves(runs, out / "learning_curves.png")
+    study_curves(rows, "method", out / "learning_curves.png")
     print(table)
     print(f"written {out / 'summary.md'} in {wall:.0f} s")
 

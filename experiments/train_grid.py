@@ -19,13 +19,13 @@ from agents.posterior import PosteriorTrainer, SnippetPosterior
 from agents.tabular import HierarchyRunner, TabularHierarchy, greedy_episodes
 from envs.grid import BatchedGridMaze
 from experiments import checkpoint, rundir
-from experiments.config import ConfigError, from_dict
+from experiments.config import ConfigError
 from experiments.rundir import (
     NonFiniteError,
     append_jsonl,
-    begin_run,
-    read_config,
+    load_run_of,
     resume_run,
+    start_run,
 )
 from experiments.settings import GridConfig
 from experiments.tblog import TensorBoardLog
@@ -100,7 +100,7 @@ class GridTraining:
             "runner": self.runner.state(),
         }
 
-    def load_state(self, state: dict) -> None:
+    def load_state(self, state: dict, _ckpt: Path | None = None) -> None:
         if state["maze"] != self.spec.to_text():
             raise ConfigError(
                 f"maze {self.config.maze!r} changed since the run was checkpointed; "
@@ -278,18 +278,12 @@ def run(
 
 def start(config: GridConfig, out: Path, overwrite: bool = False) -> GridTraining:
     """Validate everything first, then create the run directory (nothing half-written)."""
-    training = GridTraining(config)
-    begin_run(out, config, KIND, overwrite)
-    return training
+    return start_run(GridTraining, config, out, KIND, overwrite)
 
 
 def load_run(run_dir: Path, overrides: dict | None = None) -> GridTraining:
-    """Rebuild the run from its ``config.json``, then load its newest checkpoint (data only)."""
-    config = from_dict(GridConfig, {**read_config(run_dir, KIND), **(overrides or {})})
-    state, _ = checkpoint.load(run_dir, KIND)
-    training = GridTraining(config)
-    training.load_state(state)
-    return training
+    """The run rebuilt from its ``config.json`` with its newest checkpoint (data only)."""
+    return load_run_of(GridTraining, GridConfig, run_dir, KIND, overrides)
 
 
 def resume_finished(run_dir: Path) -> GridTraining:

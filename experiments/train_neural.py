@@ -37,13 +37,13 @@ from agents.sb3 import (
 )
 from envs.goal_env import MultiGoalEnv, StepCost
 from experiments import checkpoint, evaluate_neural, rundir
-from experiments.config import ConfigError, from_dict
+from experiments.config import ConfigError, check_memory
 from experiments.rundir import (
     NonFiniteError,
     append_jsonl,
-    begin_run,
-    read_config,
+    load_run_of,
     resume_run,
+    start_run,
 )
 from experiments.settings import NeuralConfig
 from experiments.tblog import TensorBoardLog
@@ -100,20 +100,11 @@ def sb3_kwargs(c: NeuralConfig, algo: str, snippet_shape: tuple[int, int] | None
 def check_buffer_memory(c: NeuralConfig, world: MultiGoalEnv) -> None:
     """Refuse, with the estimate, a replay buffer that will not fit (SB3 preallocates it):
     observations twice (obs and next obs), action, and the hierarchy's snippets."""
-    import os
-
     obs = sum(int(np.prod(space.shape)) for space in world.observation_space.spaces.values())
     row = 2 * obs + int(np.prod(world.action_space.shape or (1,))) + 4
     if c.method == "ihrl":
         row += c.window * snippet_token_size(world) + 2
-    need = 4 * row * c.buffer_size
-    limit = float(os.environ.get("IHRL_MEMORY_LIMIT_GB", "8")) * 2**30
-    if need > limit:
-        raise ConfigError(
-            f"buffer_size {c.buffer_size} needs about {need / 2**30:.3g} GiB of replay memory, "
-            f"over the {limit / 2**30:.3g} GiB limit; lower buffer_size (or raise "
-            "IHRL_MEMORY_LIMIT_GB)"
-        )
+    check_memory(4 * row * c.buffer_size, f"replay buffer_size {c.buffer_size}", "lower it")
 
 
 class NeuralTraining:
@@ -309,19 +300,12 @@ def run(
 
 def start(config: NeuralConfig, out: Path, overwrite: bool = False) -> NeuralTraining:
     """Validate everything first, then create the run directory (nothing half-written)."""
-    training = NeuralTraining(config)
-    begin_run(out, config, KIND, overwrite)
-    return training
+    return start_run(NeuralTraining, config, out, KIND, overwrite)
 
 
 def load_run(run_dir: Path, overrides: dict | None = None) -> NeuralTraining:
-    """Rebuild a run from its ``config.json`` (with ``overrides``), load its newest checkpoint."""
-    run_dir = Path(run_dir)
-    config = from_dict(NeuralConfig, {**read_config(run_dir, KIND), **(overrides or {})})
-    state, ckpt = checkpoint.load(run_dir, KIND)  # a bad checkpoint fails before the build
-    training = NeuralTraining(config)
-    training.load_state(state, ckpt)
-    return training
+    """The run rebuilt from its ``config.json`` with its newest checkpoint (data only)."""
+    return load_run_of(NeuralTraining, NeuralConfig, run_dir, KIND, overrides)
 
 
 def resume(run_dir: Path, steps: int | None = None) -> NeuralTraining:
