@@ -36,6 +36,10 @@ def run_trials(
     """Every job's row, in job order."""
     if engine.name == "serial":
         return [trial(job) for job in jobs]
+    # the runs write their own metrics, TensorBoard events and checkpoints: Tune's per-trial
+    # CSV / JSON / TensorBoard copies would only cost time
+    os.environ.setdefault("TUNE_DISABLE_AUTO_CALLBACK_LOGGERS", "1")
+    os.environ.setdefault("RAY_AIR_NEW_OUTPUT", "0")
     try:
         import ray
         from ray import tune
@@ -62,6 +66,7 @@ def run_trials(
             tuner = tune.Tuner(
                 trainable,
                 param_space={"job": tune.grid_search(jobs)},
+                tune_config=tune.TuneConfig(reuse_actors=True),  # torch imports once per worker
                 run_config=tune.RunConfig(
                     name=study,
                     storage_path=storage,
@@ -123,15 +128,15 @@ def _reporting(trial: Callable[..., dict]):
     def run(config: dict) -> None:
         from ray import tune
 
-        job = {**config["job"]}
-        if "overrides" in config:  # a search: every sample gets its own run directory
+        job, searching = {**config["job"]}, "overrides" in config
+        if searching:  # every sample gets its own run directory
             job["overrides"] = {**job.get("overrides", {}), **config["overrides"]}
             job["sample"] = tune.get_context().get_trial_id()
 
-        def report(row: dict) -> None:
+        def report(row: dict) -> None:  # what ASHA stops on
             tune.report({"win_rate": row["win_rate"], "env_steps": row["env_steps"]})
 
-        row = trial(job, report)
+        row = trial(job, report if searching else None)
         tune.report({"row": row, "win_rate": _final_win_rate(row)})
 
     run.__name__ = getattr(trial, "__name__", "trial")
