@@ -9,6 +9,7 @@ from pathlib import Path
 from envs.maze import MazeError, builtin_names, load_maze
 from experiments.commands import add_commands, command_parser
 from experiments.config import ConfigError
+from experiments.engine import TrialsFailed
 from experiments.rundir import NonFiniteError
 
 USAGE_ERRORS = (MazeError, ConfigError)
@@ -107,6 +108,8 @@ def main(argv: list[str] | None = None) -> int:
         return fail(f"{exc}", 2)
     except NonFiniteError as exc:
         return fail(f"{exc}", 3)
+    except TrialsFailed as exc:
+        return fail(f"{exc}", 1)
     except OSError as exc:
         if args.debug:
             raise

@@ -11,11 +11,16 @@ from __future__ import annotations
 
 import os
 from collections.abc import Callable
+from contextlib import contextmanager
 from dataclasses import dataclass
 from pathlib import Path
 
 from experiments.config import ConfigError
 from experiments.rundir import write_json
+
+
+class TrialsFailed(RuntimeError):
+    """Trials failed after their retries; the study's other trials finished."""
 
 
 @dataclass
@@ -36,6 +41,39 @@ def run_trials(
     """Every job's row, in job order."""
     if engine.name == "serial":
         return [trial(job) for job in jobs]
+    with ray_session(engine) as tune:
+        storage = str((Path(out) / "ray").resolve())
+        trainable = tune.with_resources(_reporting(trial), resources(engine))
+        path = os.path.join(storage, study)
+        if engine.resume and tune.Tuner.can_restore(path):
+            tuner = tune.Tuner.restore(path, trainable, resume_errored=True)
+        else:
+            tuner = tune.Tuner(
+                trainable,
+                param_space={"job": tune.grid_search(jobs)},
+                tune_config=tune.TuneConfig(reuse_actors=True),  # torch imports once per worker
+                run_config=tune.RunConfig(
+                    name=study,
+                    storage_path=storage,
+                    failure_config=tune.FailureConfig(max_failures=engine.max_failures),
+                    verbose=0,
+                ),
+            )
+        results = tuner.fit()
+        failed = [r for r in results if r.error is not None]
+        if failed:
+            first = str(failed[0].error).strip().splitlines()[-1]
+            raise TrialsFailed(
+                f"{len(failed)} trial(s) failed after {engine.max_failures} retries (the others "
+                f"finished; continue with --resume): {first}"
+            )
+        rows = {_key(r.config["job"]): r.metrics["row"] for r in results}
+    return [rows[_key(job)] for job in jobs]
+
+
+@contextmanager
+def ray_session(engine: Engine):
+    """Ray started (or joined at ``engine.address``) for one study; yields ``ray.tune``."""
     # the runs write their own metrics, TensorBoard events and checkpoints: Tune's per-trial
     # CSV / JSON / TensorBoard copies would only cost time
     os.environ.setdefault("TUNE_DISABLE_AUTO_CALLBACK_LOGGERS", "1")
@@ -55,33 +93,13 @@ def run_trials(
         configure_logging=False,
     )
     try:
-        storage = str((Path(out) / "ray").resolve())
-        trainable = tune.with_resources(
-            _reporting(trial), {"cpu": engine.cpus_per_trial, "gpu": engine.gpus_per_trial}
-        )
-        path = os.path.join(storage, study)
-        if engine.resume and tune.Tuner.can_restore(path):
-            tuner = tune.Tuner.restore(path, trainable, resume_errored=True)
-        else:
-            tuner = tune.Tuner(
-                trainable,
-                param_space={"job": tune.grid_search(jobs)},
-                tune_config=tune.TuneConfig(reuse_actors=True),  # torch imports once per worker
-                run_config=tune.RunConfig(
-                    name=study,
-                    storage_path=storage,
-                    failure_config=tune.FailureConfig(max_failures=engine.max_failures),
-                    verbose=0,
-                ),
-            )
-        results = tuner.fit()
-        failed = [r for r in results if r.error is not None]
-        if failed:
-            raise RuntimeError(f"{len(failed)} trial(s) failed after retries: {failed[0].error}")
-        rows = {_key(r.config["job"]): r.metrics["row"] for r in results}
+        yield tune
     finally:
         ray.shutdown()
-    return [rows[_key(job)] for job in jobs]
+
+
+def resources(engine: Engine) -> dict:
+    return {"cpu": engine.cpus_per_trial, "gpu": engine.gpus_per_trial}
 
 
 def new_study(out: Path, engine: Engine) -> str:
@@ -187,19 +205,16 @@ def search(
 ) -> tuple[dict, list[dict]]:
     """``samples`` configurations drawn from ``space`` (random, or Optuna's TPE), stopped early
     by ASHA on evaluation success; returns the best overrides and every finished row."""
-    import ray
-    from ray import tune
     from ray.tune.schedulers import ASHAScheduler
 
-    ray.init(address=engine.address, include_dashboard=False, log_to_driver=False)
-    try:
+    with ray_session(engine) as tune:
         search_alg = None
         if algorithm == "optuna":
             from ray.tune.search.optuna import OptunaSearch
 
             search_alg = OptunaSearch(seed=0)
         tuner = tune.Tuner(
-            tune.with_resources(_reporting(trial), {"cpu": engine.cpus_per_trial}),
+            tune.with_resources(_reporting(trial), resources(engine)),
             param_space={"job": job, "overrides": space},
             tune_config=tune.TuneConfig(
                 metric="win_rate",
@@ -219,5 +234,3 @@ def search(
         best = results.get_best_result(metric="win_rate", mode="max")
         rows = [r.metrics["row"] for r in results if r.error is None and "row" in r.metrics]
         return dict(best.config["overrides"]), rows
-    finally:
-        ray.shutdown()

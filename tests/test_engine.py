@@ -100,7 +100,7 @@ def test_a_resumed_study_runs_only_the_unfinished_trials(tmp_path):
         target=kill_first_writer, args=(out / "open_4goals" / "seed1", killed)
     )
     watcher.start()
-    with pytest.raises(RuntimeError, match="failed after retries"):
+    with pytest.raises(RuntimeError, match="failed after 0 retries"):
         run_trials("t", jobs(out, study), grid_trial, out, engine)
     watcher.join()
     done = out / "open_4goals" / "seed0" / "metrics.json"
