@@ -23,6 +23,7 @@ class NeuralRun(Protocol):
     """What evaluation needs of a run (:class:`experiments.train_neural.NeuralTraining`)."""
 
     config: NeuralConfig
+    history: list[dict]
     hierarchy: Hierarchy
     model: BaseAlgorithm
     eval_env: Any
@@ -110,9 +111,15 @@ def summary(run: NeuralRun) -> dict:
             for i, ep in enumerate(episodes)
         ],
         "env_steps": run.env_steps,
+        "steps_to_train_success_0_9": steps_to_train_success(run.history, 0.9),
         "wall_clock_s": run.wall_clock_s,
         **fingertip_table(run),
     }
+
+
+def steps_to_train_success(history: list[dict], level: float) -> int | None:
+    """Env steps at the first evaluation whose training-episode success is >= ``level``."""
+    return next((row["env_steps"] for row in history if row["train_success"] >= level), None)
 
 
 def fingertip_table(run: NeuralRun) -> dict:

@@ -51,6 +51,8 @@ def test_smoke_run_writes_a_complete_run_directory(tmp_path, world):
     n_goals = 4 if world == "point-arena" else 2  # the arena's default: 4 ring goals train
     assert summary["env_steps"] == 1000 and len(summary["per_goal"]) == n_goals
     assert summary["mutual_information_max_nats"] == pytest.approx(np.log(2))
+    first = next((r["env_steps"] for r in rows if r["train_success"] >= 0.9), None)
+    assert summary["steps_to_train_success_0_9"] == first
 
 
 def tiny_config(**overrides) -> train_neural.NeuralConfig:
