@@ -130,7 +130,7 @@ def run(
     results: Path | None = None,
 ):
     """Every maze's 4-goal (with the generalisation study) and 8-goal config, ``seeds`` each."""
-    prepare_out_dir(out)
+    out = prepare_out_dir(Path(out).resolve())  # trials run elsewhere (Ray: another cwd)
     engine = engine or Engine()
     study = new_study(out, engine)
     base = {"out": str(out), "budget": budget, "study": study}

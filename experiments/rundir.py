@@ -157,7 +157,13 @@ def load_run_of(make, cls: type, run_dir: Path, kind: str, overrides: dict | Non
     config = from_dict(cls, {**read_config(run_dir, kind), **(overrides or {})})
     state, ckpt = checkpoint.load(Path(run_dir), kind)
     training = make(config)
-    training.load_state(state, ckpt)
+    try:
+        training.load_state(state, ckpt)
+    except (KeyError, TypeError, ValueError, IndexError) as exc:
+        raise ConfigError(
+            f"checkpoint {str(ckpt)!r} does not fit this run's layout ({type(exc).__name__}: "
+            f"{exc}); it was written by another ihrl version or damaged"
+        ) from None
     return training
 
 

@@ -126,7 +126,7 @@ def run(
     results: Path | None = None,
 ) -> list[dict]:
     """Every (method, seed) of a config; a grid config trains the tabular hierarchy only."""
-    prepare_out_dir(out)
+    out = prepare_out_dir(Path(out).resolve())  # trials run elsewhere (Ray: another cwd)
     engine = engine or Engine()
     study = new_study(out, engine)
     base, trial = trial_of(name, out, adapt_steps, study)
@@ -174,7 +174,7 @@ def run_search(
     from experiments.config import build_config
     from experiments.settings import GridConfig, NeuralConfig, config_path
 
-    prepare_out_dir(out)
+    out = prepare_out_dir(Path(out).resolve())
     engine = engine or Engine()
     study = new_study(out, engine)
     base, trial = trial_of(name, out, 0, study)
