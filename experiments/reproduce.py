@@ -32,13 +32,33 @@ GEN_METRICS = (
 )
 
 
+def train_trial(trainer, config, run_dir: Path, job: dict, report=None):
+    """A study trial's training, for either trainer module: the search's sampled values
+    applied, the run started (or resumed, see :func:`attempt`), trained, its figures written;
+    returns the training and its summary with ``mi_over_log_k``."""
+    from experiments.artifacts import write_artifacts
+
+    for key, value in job.get("overrides", {}).items():  # a search's sampled values
+        setattr(config, key, value)
+    training = attempt(
+        run_dir,
+        job["study"],
+        lambda: trainer.start(config, run_dir, overwrite=True),  # the study's own runs
+        trainer.resume,
+    )
+    summary = trainer.run(training, run_dir, progress=False, on_row=report)
+    write_artifacts(training, summary, run_dir)
+    mi, top = summary["mutual_information_nats"], summary["mutual_information_max_nats"]
+    summary["mi_over_log_k"] = None if mi is None else mi / max(top, 1e-12)
+    return training, summary
+
+
 def grid_trial(job: dict, report=None) -> dict:
     """One (config, seed): train (or resume) its run directory, then the generalisation
     protocol for the 4-goal configs; returns the row the tables are made of."""
     import torch
 
     from experiments import generalize_grid, train_grid
-    from experiments.artifacts import write_artifacts
     from experiments.config import build_config
     from experiments.settings import GeneralizeConfig, GridConfig, config_path
 
@@ -46,20 +66,8 @@ def grid_trial(job: dict, report=None) -> dict:
     name, seed = job["config"], job["seed"]
     config = build_config(GridConfig, config_path(name), None)
     config.seed = seed
-    for key, value in job.get("overrides", {}).items():  # a search's sampled values
-        setattr(config, key, value)
     run_dir = trial_dir(job)
-    training = attempt(
-        run_dir,
-        job["study"],
-        lambda: train_grid.start(config, run_dir, overwrite=True),  # the study's own runs
-        train_grid.resume,
-    )
-    summary = train_grid.run(training, run_dir, progress=False, on_row=report)
-    write_artifacts(training, summary, run_dir)
-    summary["mi_over_log_k"] = summary["mutual_information_nats"] / max(
-        summary["mutual_information_max_nats"], 1e-12
-    )
+    training, summary = train_trial(train_grid, config, run_dir, job, report)
     row = {"config": name, "seed": seed, "train": summary, "run_dir": str(run_dir)}
     if job["generalize"]:
         gen = GeneralizeConfig(budget=job["budget"])

@@ -12,14 +12,13 @@ from pathlib import Path
 
 from experiments.engine import (
     Engine,
-    attempt,
     new_study,
     read_space,
     run_trials,
     search,
     trial_dir,
 )
-from experiments.reproduce import grid_trial
+from experiments.reproduce import grid_trial, train_trial
 from experiments.rundir import prepare_out_dir, write_results
 from experiments.stats import aggregate, cell
 
@@ -39,25 +38,13 @@ def neural_trial(job: dict, report=None) -> dict:
     """One (method, seed) of a neural config: train (or resume) its run directory, then the
     held-out adaptation; returns its row."""
     from experiments import generalize_neural, train_neural
-    from experiments.artifacts import write_artifacts
     from experiments.config import build_config
     from experiments.settings import AdaptConfig, NeuralConfig, config_path
 
     config = build_config(NeuralConfig, config_path(job["config"]), None)
     config.method, config.seed = job["method"], job["seed"]
-    for key, value in job.get("overrides", {}).items():  # a search's sampled values
-        setattr(config, key, value)
     run_dir = trial_dir(job, job["method"])
-    training = attempt(
-        run_dir,
-        job["study"],
-        lambda: train_neural.start(config, run_dir, overwrite=True),  # the study's own runs
-        train_neural.resume,
-    )
-    summary = train_neural.run(training, run_dir, progress=False, on_row=report)
-    write_artifacts(training, summary, run_dir)
-    mi = summary["mutual_information_nats"]
-    summary["mi_over_log_k"] = None if mi is None else mi / summary["mutual_information_max_nats"]
+    _, summary = train_trial(train_neural, config, run_dir, job, report)
     if job["adapt_steps"] > 0:
         adapt = AdaptConfig(adapt_steps=job["adapt_steps"])
         result = generalize_neural.run(run_dir, adapt)
