@@ -85,6 +85,20 @@ class MasterNetwork(nn.Module):
         return self.net(x)
 
 
+def balanced_assignment(values: np.ndarray, temperature: float, iterations: int = 3) -> np.ndarray:
+    """(B, K) master values -> (B, K) assignment probabilities: rows sum to 1, and each code's
+    column holds B / K of the mass (SwAV's Sinkhorn-Knopp equipartition). Values are
+    standardised over the batch first, so the temperature does not depend on the reward scale.
+    A master whose values favour one code for every goal still spreads the goals over codes."""
+    z = (values - values.mean()) / (values.std() + 1e-8) / temperature
+    p = np.exp(z - z.max())
+    n, k = p.shape
+    for _ in range(iterations):
+        p /= p.sum(axis=0, keepdims=True) * k
+        p /= p.sum(axis=1, keepdims=True) * n
+    return p * n
+
+
 def master_input(obs: dict, held: int, n_codes: int) -> np.ndarray:
     """The master sees the world's state, the goal and the code being followed (one-hot of
     K + 1: the last means none, at an episode's start), so the planner's switch penalty is a
@@ -116,17 +130,38 @@ class Hierarchy:
         self.posterior_opt = torch.optim.Adam(self.posterior.parameters(), lr=params.posterior_lr)
         self.master_eps = params.master_eps_start
         self.segments: deque[tuple] = deque(maxlen=params.master_capacity)
+        self.decisions: deque[np.ndarray] = deque(maxlen=params.assign_window)
 
     # ----------------------------------------------------------------- acting
     @torch.no_grad()
+    def values(self, x: np.ndarray) -> np.ndarray:
+        """(B, K) master values of the inputs ``x``."""
+        return self.master(torch.as_tensor(x, dtype=torch.float32)).numpy().astype(np.float64)
+
     def choose_code(self, x: np.ndarray, explore: bool, rng: np.random.Generator) -> int:
-        """Greedy code for master input ``x``, or with prob. ``master_eps`` (when exploring) a
-        random one from ``rng`` (the env's own seeded RNG, so an episode replays exactly from
-        its reset seed)."""
-        if explore and rng.random() < self.master_eps:
-            return int(rng.integers(self.params.codes))
-        q = self.master(torch.as_tensor(x)[None])[0]
-        return int(q.argmax())
+        """The greedy code for master input ``x``; when exploring, a uniform one with prob.
+        ``master_eps``, else (sinkhorn) one sampled from the balanced assignment of ``x``
+        among the recent decisions. ``rng`` is the env's own seeded RNG, so an episode replays
+        exactly from its reset seed."""
+        p = self.params
+        if not explore:
+            return int(self.values(x[None])[0].argmax())
+        self.decisions.append(x)
+        if rng.random() < self.master_eps:
+            return int(rng.integers(p.codes))
+        if p.master_assign == "epsilon":
+            return int(self.values(x[None])[0].argmax())
+        batch = np.stack(self.decisions)
+        probs = balanced_assignment(self.values(batch), p.assign_temperature)[-1]
+        return int(rng.choice(p.codes, p=probs / probs.sum()))
+
+    def assign_codes(self, x: np.ndarray) -> np.ndarray:
+        """Codes for a batch of master inputs (hindsight relabelling): the balanced
+        assignment's most likely code per row (sinkhorn), else the greedy code."""
+        values = self.values(x)
+        if self.params.master_assign == "sinkhorn" and len(x) > 1:
+            values = balanced_assignment(values, self.params.assign_temperature)
+        return values.argmax(axis=1)
 
     def intrinsic_reward(self, snippets: np.ndarray, codes: np.ndarray) -> np.ndarray:
         """Posterior term log q(c|xi) - log p(c), batched, bounded as on the grid."""
@@ -175,6 +210,7 @@ class Hierarchy:
             "master_opt": self.master_opt.state_dict(),
             "posterior_opt": self.posterior_opt.state_dict(),
             "segments": list(self.segments),
+            "decisions": list(self.decisions),
             "rng": self.rng.bit_generator.state,
             "master_eps": self.master_eps,
         }
@@ -185,5 +221,6 @@ class Hierarchy:
         self.master_opt.load_state_dict(state["master_opt"])
         self.posterior_opt.load_state_dict(state["posterior_opt"])
         self.segments.extend(state["segments"])
+        self.decisions.extend(state["decisions"])
         self.rng.bit_generator.state = state["rng"]
         self.master_eps = state["master_eps"]

@@ -13,6 +13,7 @@ from dataclasses import dataclass
 from typing import Any, Literal
 
 CodeMode = Literal["fixed", "reselect"]
+MasterAssign = Literal["sinkhorn", "epsilon"]
 PosteriorArch = Literal["mlp", "conv", "gru"]
 
 
@@ -112,5 +113,26 @@ class NeuralParams(CoreParams):
         low=0.0,
         high=1.0,
         low_open=True,
+    )
+    master_assign: MasterAssign = param(
+        "sinkhorn",
+        "how the exploring master picks codes beyond its epsilon: sinkhorn samples a balanced "
+        "assignment of its recent decisions to codes (no two goals collapse on one code); "
+        "epsilon: its greedy code",
+    )
+    assign_window: int = param(
+        64, "recent master decisions the balanced assignment spreads over the codes", low=1
+    )
+    assign_temperature: float = param(
+        0.5,
+        "temperature of the balanced assignment over batch-standardised master values",
+        low=0.0,
+        high=100.0,
+        low_open=True,
+    )
+    worker_hindsight: bool = param(
+        True,
+        "relabel sampled worker transitions with the code the master assigns to a goal "
+        "reached later in the episode, env reward recomputed (HER's future strategy)",
     )
     worker_goal: bool = param(False, "also show the goal to the worker (off, as in the paper)")

@@ -104,7 +104,12 @@ class CodeConditionedEnv(gym.Wrapper):
         obs, env_reward, terminated, truncated, info = self.env.step(action)
         planner = -1.0 if self._code != self._prev_code else 0.0
         reward = float(env_reward) + p.lam * planner
-        info.update(snippet=snippet, code=self._code, env_reward=env_reward)
+        info.update(
+            snippet=snippet,
+            code=self._code,
+            env_reward=env_reward,
+            achieved_goal=obs["achieved_goal"],
+        )
         self._seg.add(reward, p.master_gamma)
         ep = self._episode
         ep.returns["env"] += float(env_reward)
@@ -139,22 +144,41 @@ def code_wrapper(env: gym.Env) -> CodeConditionedEnv:
 
 
 class IntrinsicReplayBuffer(DictReplayBuffer):
-    """A DictReplayBuffer whose sampled rewards add beta * posterior reward, computed then.
+    """A DictReplayBuffer whose sampled rewards add beta * posterior reward, computed then,
+    and which relabels the worker's code in hindsight.
 
     The stored reward slot holds each transition's flat id (exact in float32 below 2**24), so
     after SB3's own ``_get_samples`` picks rows and envs, the id finds the snippet, code and
-    env + planner reward of exactly those transitions.
+    reward terms of exactly those transitions. Hindsight (``relabel_ratio`` > 0, like HER's
+    ``future`` strategy with k = ratio / (1 - ratio)): a sampled transition of a finished
+    episode takes a goal the episode reached at or after it, the code the master assigns to
+    that goal from the episode's start, and the env reward recomputed for that goal; the
+    posterior term is then computed for the new code. Dones stay as stored, as in SB3's HER.
     """
 
-    def __init__(self, *args, snippet_shape: tuple[int, int], **kwargs) -> None:
+    def __init__(
+        self,
+        *args,
+        snippet_shape: tuple[int, int],
+        goal_dim: int,
+        relabel_ratio: float = 0.0,
+        **kwargs,
+    ) -> None:
         super().__init__(*args, **kwargs)
         if self.buffer_size * self.n_envs >= 2**24:
             raise ValueError("IntrinsicReplayBuffer holds at most 2**24 transitions")
         shape = (self.buffer_size, self.n_envs)
         self.snippets = np.zeros((*shape, *snippet_shape), dtype=np.float32)
         self.codes = np.zeros(shape, dtype=np.int64)
-        self.base_rewards = np.zeros(shape, dtype=np.float32)
+        self.env_rewards = np.zeros(shape, dtype=np.float32)
+        self.planner_rewards = np.zeros(shape, dtype=np.float32)
+        self.next_achieved = np.zeros((*shape, goal_dim), dtype=np.float32)
+        self.ep_start = np.zeros(shape, dtype=np.int64)
+        self.ep_length = np.zeros(shape, dtype=np.int64)  # 0 while running or overwritten
+        self._current_ep_start = np.zeros(self.n_envs, dtype=np.int64)
+        self.relabel_ratio = relabel_ratio
         self.hierarchy: Hierarchy | None = None
+        self.compute_reward: Callable | None = None  # the world's, step cost included
 
     def add(self, obs, next_obs, action, reward, done, infos) -> None:
         """Also: the worker bootstraps under the code that acted (each code's worker is its
@@ -162,24 +186,73 @@ class IntrinsicReplayBuffer(DictReplayBuffer):
         next_obs = {**next_obs, "code": obs["code"]}
         pos = self.pos
         for e, info in enumerate(infos):
+            if self.ep_length[pos, e] > 0:  # overwriting an old episode: retire all of it
+                end = self.ep_start[pos, e] + self.ep_length[pos, e]
+                self.ep_length[np.arange(pos, end) % self.buffer_size, e] = 0
             self.snippets[pos, e] = info["snippet"]
             self.codes[pos, e] = info["code"]
-        self.base_rewards[pos] = reward
+            self.env_rewards[pos, e] = info["env_reward"]
+            self.next_achieved[pos, e] = np.ravel(info["achieved_goal"])
+        self.planner_rewards[pos] = np.asarray(reward) - self.env_rewards[pos]
+        self.ep_start[pos] = self._current_ep_start
         ids = (pos * self.n_envs + np.arange(self.n_envs)).astype(np.float32)
         super().add(obs, next_obs, action, ids, done, infos)
+        for e in np.flatnonzero(done):
+            start = self._current_ep_start[e]
+            length = (self.pos - start) % self.buffer_size or self.buffer_size
+            self.ep_length[np.arange(start, start + length) % self.buffer_size, e] = length
+            self._current_ep_start[e] = self.pos
 
     def _get_samples(self, batch_inds, env=None):
         samples = super()._get_samples(batch_inds, env)
         ids = samples.rewards.view(-1).cpu().numpy().astype(np.int64)
         pos, e = np.divmod(ids, self.n_envs)
-        reward = self.base_rewards[pos, e].astype(np.float64)
+        codes = self.codes[pos, e].copy()
+        env_reward = self.env_rewards[pos, e].astype(np.float64)
         h = self.hierarchy
+        relabel = np.random.uniform(size=len(pos)) < self.relabel_ratio
+        relabel &= self.ep_length[pos, e] > 0
+        if h is not None and relabel.any():
+            codes[relabel], env_reward[relabel], goals = self._hindsight(pos[relabel], e[relabel])
+            samples = self._with_codes(samples, codes, relabel, goals)
+        reward = env_reward + self.planner_rewards[pos, e]
         if h is not None and h.params.beta != 0.0:
-            reward = reward + h.params.beta * h.intrinsic_reward(
-                self.snippets[pos, e], self.codes[pos, e]
-            )
+            reward = reward + h.params.beta * h.intrinsic_reward(self.snippets[pos, e], codes)
         rewards = torch.as_tensor(reward, dtype=torch.float32, device=self.device).view(-1, 1)
         return samples._replace(rewards=rewards)
+
+    def _hindsight(self, pos: np.ndarray, e: np.ndarray):
+        """For transitions (pos, e): a goal reached later in their episode (inclusive), the
+        master's code for it from the episode's first observation, the env reward for it."""
+        start, length = self.ep_start[pos, e], self.ep_length[pos, e]
+        offset = np.random.randint((pos - start) % self.buffer_size, length)
+        goals = self.next_achieved[(start + offset) % self.buffer_size, e]
+        h = self.hierarchy
+        first_obs = self.observations["observation"][start, e].reshape(len(pos), -1)
+        held = np.zeros((len(pos), h.params.codes + 1), dtype=np.float32)
+        held[:, -1] = 1.0  # at an episode's start no code is being followed
+        codes = h.assign_codes(np.concatenate([first_obs, goals, held], axis=1))
+        reward = self.compute_reward(self.next_achieved[pos, e], goals, None)
+        return codes, np.asarray(reward, dtype=np.float64).reshape(-1), goals
+
+    def _with_codes(self, samples, codes: np.ndarray, relabel: np.ndarray, goals: np.ndarray):
+        """The samples with the (relabelled) codes in both observations, and the relabelled
+        goal where the worker sees one."""
+
+        def relabelled(obs: dict) -> dict:
+            out = dict(obs)
+            code = obs["code"]
+            out["code"] = torch.as_tensor(codes, device=code.device).view(code.shape).to(code.dtype)
+            if "desired_goal" in obs:
+                goal = obs["desired_goal"].clone()
+                goal[torch.as_tensor(relabel)] = torch.as_tensor(goals, dtype=goal.dtype)
+                out["desired_goal"] = goal
+            return out
+
+        return samples._replace(
+            observations=relabelled(samples.observations),
+            next_observations=relabelled(samples.next_observations),
+        )
 
     def recent(self, n: int, batch: int, rng: np.random.Generator):
         """A random batch of (snippet, code) among the newest ``n`` transitions."""
@@ -193,7 +266,9 @@ class IntrinsicReplayBuffer(DictReplayBuffer):
 class HierarchyCallback(BaseCallback):
     """The hierarchy's update schedule inside SB3's ``learn``: the posterior every
     ``posterior_every`` steps, the master every ``master_update_every`` steps, ``on_collect()``
-    every 1000 steps and ``on_eval(steps)`` every ``eval_every`` (False stops training).
+    every 1000 steps and ``on_eval(steps)`` every ``eval_every``. ``on_checkpoint()`` runs at
+    the start of the rollout after an evaluation, where SB3 has stored that step and trained
+    on it (a state a resume can start from); it returns False to stop training there.
     ``decay_master`` decays the master's exploration over ``total_steps``; without a
     hierarchy (the flat baseline) only the hooks run."""
 
@@ -202,15 +277,25 @@ class HierarchyCallback(BaseCallback):
         hierarchy: Hierarchy | None,
         total_steps: int,
         eval_every: int,
-        on_eval: Callable[[int], bool],
+        on_eval: Callable[[int], None],
         on_collect: Callable[[], None],
         decay_master: bool = True,
+        on_checkpoint: Callable[[], bool] | None = None,
     ) -> None:
         super().__init__()
         self.hierarchy, self.total_steps, self.eval_every = hierarchy, total_steps, eval_every
         self.on_eval, self.on_collect, self.decay_master = on_eval, on_collect, decay_master
+        self.on_checkpoint = on_checkpoint
+        self._evaluated, self._go_on = False, True
+
+    def _on_rollout_start(self) -> None:
+        if self._evaluated and self.on_checkpoint is not None:
+            self._go_on = self.on_checkpoint()
+        self._evaluated = False
 
     def _on_step(self) -> bool:
+        if not self._go_on:
+            return False
         t, h = self.num_timesteps, self.hierarchy
         if h is not None:
             p = h.params
@@ -228,7 +313,8 @@ class HierarchyCallback(BaseCallback):
         if t % 1000 == 0:
             self.on_collect()
         if t % self.eval_every == 0:
-            return self.on_eval(t)
+            self.on_eval(t)
+            self._evaluated = True
         return True
 
 

@@ -41,6 +41,17 @@ class MultiGoalEnv(gym.Env, Generic[GoalT]):
     def _on_goal_changed(self) -> None:
         """Refresh whatever the observation caches about the goal."""
 
+    def generators(self) -> list[np.random.Generator]:
+        """Every RNG a reset or step draws from: the world's own and, for a world built on an
+        upstream env (``_env``), that env's, so a run can save and restore them."""
+        inner = getattr(self, "_env", None)
+        return [self.np_random] + ([inner.np_random] if inner is not None else [])
+
+    @property
+    def start_noise(self) -> float:
+        """How far a reset may move the start from its nominal place (0: resets repeat)."""
+        return 0.0
+
     @property
     def heldout_goals(self) -> list[GoalT]:
         """Every goal of the world that is not a training goal."""

@@ -89,6 +89,10 @@ class PointMaze(MultiGoalEnv[Cell]):
             raise MazeError(f"goal {cell} is the start cell; choose another free cell")
         return cell
 
+    @property
+    def start_noise(self) -> float:
+        return float(self._env.position_noise_range)
+
     def _on_goal_changed(self) -> None:
         self._env.goal = self.spec_maze.cell_to_xy(self.goal)
         self._env.update_target_site_pos()

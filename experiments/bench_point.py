@@ -55,7 +55,11 @@ def bench_env_side(maze: str, hierarchical: bool, steps: int, seed: int) -> floa
         env = CodeConditionedEnv(world, h)
         vec = DummyVecEnv([lambda: Monitor(env)])
         buffer = IntrinsicReplayBuffer(
-            steps, vec.observation_space, vec.action_space, snippet_shape=(1, h.token_size)
+            steps,
+            vec.observation_space,
+            vec.action_space,
+            snippet_shape=(1, h.token_size),
+            goal_dim=2,
         )
     else:
         vec = DummyVecEnv([lambda: Monitor(world)])

@@ -33,37 +33,62 @@ class NeuralRun(Protocol):
     wall_clock_s: float
 
 
-def greedy(run: NeuralRun, goals: list | None = None, code: int | None = None) -> list[Episode]:
-    """One deterministic episode per goal (default: the training goals), from the start;
-    ``code`` forces the worker's code instead of the master's choice."""
+def eval_seeds(run: NeuralRun) -> list[int]:
+    """The reset seeds of an evaluation's episodes per goal: drawn once from the run's seed,
+    so every evaluation and both methods of a seed meet the same starts; a world whose resets
+    repeat needs only one."""
+    world: MultiGoalEnv = run.eval_env.unwrapped
+    n = run.config.eval_episodes if world.start_noise > 0 else 1
+    return np.random.SeedSequence([run.config.seed, 1]).generate_state(n).tolist()
+
+
+def greedy(
+    run: NeuralRun,
+    goals: list | None = None,
+    code: int | None = None,
+    seeds: list[int] | None = None,
+) -> list[Episode]:
+    """Deterministic episodes, per goal (default: the training goals) one per reset seed in
+    ``seeds`` (default: one, the first evaluation draw); ``code`` forces the worker's code
+    instead of the master's choice. Episodes come goal-major: goal 0's seeds, goal 1's, ..."""
     env = run.eval_env
     world: MultiGoalEnv = env.unwrapped
     episodes = []
     for goal in world.train_goals if goals is None else goals:
-        options = reset_options(world, goal)
-        if code is not None:
-            options["code"] = code
-        obs, _ = env.reset(options=options)
-        positions = []  # the flat run's path (the hierarchy's wrapper keeps its own)
+        for seed in seeds or eval_seeds(run)[:1]:
+            episodes.append(_episode(run, env, world, goal, code, seed))
+    return episodes
+
+
+def evaluation(run: NeuralRun, goals: list | None = None) -> list[Episode]:
+    """The greedy episodes every reported number comes from: ``eval_episodes`` per goal."""
+    return greedy(run, goals, seeds=eval_seeds(run))
+
+
+def _episode(run: NeuralRun, env, world: MultiGoalEnv, goal, code: int | None, seed: int):
+    options = reset_options(world, goal)
+    if code is not None:
+        options["code"] = code
+    obs, _ = env.reset(seed=seed, options=options)
+    positions = []  # the flat run's path (the hierarchy's wrapper keeps its own)
+    if not run.hierarchical:
+        positions.append(np.asarray(obs["achieved_goal"]).copy())
+    done, length, success, rewards = False, 0, False, []
+    while not done:
+        action, _ = run.model.predict(obs, deterministic=True)
+        obs, reward, terminated, truncated, info = env.step(action)
+        rewards.append([float(reward), 0.0, 0.0])
+        length += 1
+        done, success = terminated or truncated, bool(info.get("is_success", terminated))
         if not run.hierarchical:
             positions.append(np.asarray(obs["achieved_goal"]).copy())
-        done, length, success, rewards = False, 0, False, []
-        while not done:
-            action, _ = run.model.predict(obs, deterministic=True)
-            obs, reward, terminated, truncated, info = env.step(action)
-            rewards.append([float(reward), 0.0, 0.0])
-            length += 1
-            done, success = terminated or truncated, bool(info.get("is_success", terminated))
-            if not run.hierarchical:
-                positions.append(np.asarray(obs["achieved_goal"]).copy())
-        if run.hierarchical:
-            (ep,) = env.take_episodes()
-        else:
-            ep = Episode(goal, success, length, [0] * length, rewards=rewards, positions=positions)
-        ep.goal, ep.success, ep.length = world.check_goal(goal), success, length
-        ep.optimal_length = optimal_length(world, ep.goal)
-        episodes.append(ep)
-    return episodes
+    if run.hierarchical:
+        (ep,) = env.take_episodes()
+    else:
+        ep = Episode(goal, success, length, [0] * length, rewards=rewards, positions=positions)
+    ep.goal, ep.success, ep.length = world.check_goal(goal), success, length
+    ep.optimal_length = optimal_length(world, ep.goal)
+    return ep
 
 
 def measure(run: NeuralRun, episodes: list[Episode]) -> dict:
@@ -81,11 +106,14 @@ def measure(run: NeuralRun, episodes: list[Episode]) -> dict:
 
 def summary(run: NeuralRun) -> dict:
     """Final tables: the numbers ``metrics.json`` reports."""
-    episodes = greedy(run)
+    episodes = evaluation(run)
     m = measure(run, episodes)
     world: MultiGoalEnv = run.eval_env.unwrapped
     goals = [world.goal_name(g) for g in world.train_goals]
-    table = contingency(episodes, list(range(len(episodes))), run.config.codes)
+    repeats = len(episodes) // len(goals)
+    per_goal = [episodes[i * repeats : (i + 1) * repeats] for i in range(len(goals))]
+    rows = [i for i in range(len(goals)) for _ in range(repeats)]
+    table = contingency(episodes, rows, run.config.codes)
     return {
         "world": run.config.world,
         "method": run.config.method,
@@ -100,15 +128,16 @@ def summary(run: NeuralRun) -> dict:
         "mutual_information_nats": m["mutual_information_nats"],
         "mutual_information_max_nats": float(np.log(run.config.codes)),
         "code_goal_contingency": table.tolist(),
+        "eval_episodes_per_goal": repeats,
         "per_goal": [
             {
                 "goal": goals[i],
-                "success": ep.success,
-                "steps": ep.length,
-                "optimal_length": ep.optimal_length,
-                "codes": sorted(set(ep.codes)),
+                "success_rate": float(np.mean([ep.success for ep in eps])),
+                "median_steps": float(np.median([ep.length for ep in eps])),
+                "optimal_length": eps[0].optimal_length,
+                "codes": sorted({c for ep in eps for c in ep.codes}),
             }
-            for i, ep in enumerate(episodes)
+            for i, eps in enumerate(per_goal)
         ],
         "env_steps": run.env_steps,
         "steps_to_train_success_0_9": steps_to_train_success(run.history, 0.9),

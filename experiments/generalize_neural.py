@@ -12,6 +12,7 @@ from pathlib import Path
 
 import numpy as np
 
+from experiments.evaluate_neural import evaluation
 from experiments.rundir import prepare_out_dir, write_json
 from experiments.settings import AdaptConfig
 from experiments.train_neural import load_run
@@ -21,10 +22,11 @@ def adapt(training, goals: list, config: AdaptConfig) -> list[tuple[int, float]]
     """Keep learning with ``goals`` as the training goals; (steps, greedy success rate) curve."""
     for env in training.vec_env.envs:
         env.unwrapped.set_train_goals(goals)
+    training.model._last_obs = None  # SB3 resets: the first episode already has a new goal
     training.hierarchy.master_eps = config.adapt_master_eps
 
     def success() -> float:
-        return float(np.mean([ep.success for ep in training.greedy(goals)]))
+        return float(np.mean([ep.success for ep in evaluation(training, goals)]))
 
     curve = [(0, success())]
     start = training.env_steps
@@ -39,16 +41,17 @@ def adapt(training, goals: list, config: AdaptConfig) -> list[tuple[int, float]]
 
 
 def adapt_to_goal(run_dir: Path, goal, config: AdaptConfig) -> dict:
-    """Success of greedy episodes to ``goal`` before (step 0) and during adaptation."""
+    """Success rate of the evaluation episodes to ``goal`` before (step 0) and while
+    adapting; the first success is the first evaluation with a rate >= 0.9."""
     training = load_run(run_dir)
     name = training.eval_env.unwrapped.goal_name(goal)
     curve = adapt(training, [goal], config)
-    solved = [t for t, ok in curve if ok]
+    solved = [t for t, rate in curve if rate >= 0.9]
     return {
         "goal": name,
-        "zero_shot_success": bool(curve[0][1]),
-        "final_success": bool(curve[-1][1]),
-        "steps_to_first_success": solved[0] if solved else None,
+        "zero_shot_success": curve[0][1],
+        "final_success": curve[-1][1],
+        "steps_to_success_0_9": solved[0] if solved else None,
         "curve": curve,
     }
 
@@ -58,7 +61,7 @@ def transfer(run_dir: Path, config: AdaptConfig, out: Path | None = None) -> dic
     training goals, and the steps until it is back at its own final success rate."""
     run_dir = Path(run_dir)
     before = load_run(run_dir)
-    reference = float(np.mean([ep.success for ep in before.greedy()]))
+    reference = float(np.mean([ep.success for ep in evaluation(before)]))
     physics = {
         "mass_scale": config.mass_scale,
         "damping_scale": config.damping_scale,
@@ -115,12 +118,12 @@ def run(run_dir: Path, config: AdaptConfig, out: Path | None = None) -> dict:
 
 
 def format_table(result: dict) -> str:
-    lines = [f"{'goal':<16}{'zero-shot':>10}{'final':>8}{'steps to first success':>26}"]
+    lines = [f"{'goal':<16}{'zero-shot':>10}{'final':>8}{'steps to success 0.9':>24}"]
     for g in result["per_goal"]:
-        steps = g["steps_to_first_success"]
+        steps = g["steps_to_success_0_9"]
         lines.append(
-            f"{g['goal']:<16}{g['zero_shot_success']!s:>10}{g['final_success']!s:>8}"
-            f"{'never' if steps is None else steps:>26}"
+            f"{g['goal']:<16}{g['zero_shot_success']:>10.2f}{g['final_success']:>8.2f}"
+            f"{'never' if steps is None else steps:>24}"
         )
     lines.append(
         f"held-out success: zero-shot {result['zero_shot_success']:.2f}, "

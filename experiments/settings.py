@@ -131,6 +131,20 @@ class NeuralConfig(NeuralParams):
     steps: int = param(100_000, "env steps of training", low=1)
     eval_every: int = param(5000, "env steps between greedy evaluations and checkpoints", low=1)
     max_episode_steps: int = param(0, "episode time limit (0: the world's default)", low=0)
+    start_noise: float = param(
+        0.25,
+        "point-maze: start and goal offset uniformly by up to this many cells per axis, in "
+        "training and evaluation (gymnasium-robotics' reset noise; 0: exact cell centres)",
+        low=0.0,
+        high=0.5,
+    )
+    eval_episodes: int = param(
+        10,
+        "greedy episodes per goal at each evaluation, each from its own seeded start draw "
+        "(the same draws for every method and evaluation; one where the world has no noise)",
+        low=1,
+        high=1000,
+    )
     learning_rate: float = param(3e-4, "SB3 step size", low=0.0, high=1.0, low_open=True)
     buffer_size: int = param(200_000, "replay buffer capacity (transitions)", low=1, high=2**24 - 1)
     learning_starts: int = param(1000, "env steps of random actions before learning", low=0)
@@ -143,7 +157,12 @@ class NeuralConfig(NeuralParams):
         0.3, "dqn only: share of training over which epsilon decays", low=0.0, high=1.0
     )
     target_update_interval: int = param(500, "dqn only: steps between target syncs", low=1)
-    her_goals: int = param(4, "flat_her: relabelled goals per transition", low=1, high=64)
+    her_goals: int = param(
+        4,
+        "HER's k, relabelled goals per real transition (flat_her; ihrl with worker_hindsight)",
+        low=1,
+        high=64,
+    )
     step_cost: float = param(
         0.0, "subtracted from every env reward, both methods", low=0.0, high=100.0
     )
@@ -175,7 +194,12 @@ class NeuralConfig(NeuralParams):
     def world_settings(self) -> WorldSettings:
         physics = {"mass": self.mass_scale, "damping": self.damping_scale, "gear": self.gear_scale}
         return WorldSettings(
-            self.world, self.maze, self.train_goals, self.max_episode_steps, physics
+            self.world,
+            self.maze,
+            self.train_goals,
+            self.max_episode_steps,
+            physics,
+            start_noise=self.start_noise,
         )
 
 

@@ -36,8 +36,9 @@ from agents.sb3 import (
     model_scalars,
 )
 from envs.goal_env import MultiGoalEnv, StepCost
-from experiments import checkpoint, evaluate_neural, rundir
+from experiments import checkpoint, evaluate_neural, inflight, rundir
 from experiments.config import ConfigError, check_memory
+from experiments.inflight import EpisodeLog
 from experiments.rundir import (
     NonFiniteError,
     append_jsonl,
@@ -62,9 +63,10 @@ def algo_name(config: NeuralConfig, env: MultiGoalEnv) -> str:
     return name
 
 
-def sb3_kwargs(c: NeuralConfig, algo: str, snippet_shape: tuple[int, int] | None) -> dict[str, Any]:
-    """The SB3 algorithm's arguments; ``snippet_shape`` (the hierarchy's) picks the intrinsic
-    buffer, None the flat baseline's HER buffer."""
+def sb3_kwargs(c: NeuralConfig, algo: str, intrinsic: dict | None) -> dict[str, Any]:
+    """The SB3 algorithm's arguments; ``intrinsic`` (the hierarchy's buffer arguments) picks
+    the intrinsic buffer, None the flat baseline's HER buffer. Both relabel with HER's
+    ``her_goals`` (k relabelled per real transition: a share k / (k + 1))."""
     kwargs: dict[str, Any] = {
         "learning_rate": c.learning_rate,
         "buffer_size": c.buffer_size,
@@ -83,10 +85,11 @@ def sb3_kwargs(c: NeuralConfig, algo: str, snippet_shape: tuple[int, int] | None
             exploration_fraction=c.exploration_fraction,
             target_update_interval=c.target_update_interval,
         )
-    if snippet_shape is not None:
+    if intrinsic is not None:
+        ratio = c.her_goals / (c.her_goals + 1) if c.worker_hindsight else 0.0
         kwargs.update(
             replay_buffer_class=IntrinsicReplayBuffer,
-            replay_buffer_kwargs={"snippet_shape": snippet_shape},
+            replay_buffer_kwargs={**intrinsic, "relabel_ratio": ratio},
         )
     else:
         kwargs.update(
@@ -124,12 +127,21 @@ class NeuralTraining:
         self._episodes: list[Episode] = []
         self.vec_env = DummyVecEnv([self._make_train_env])
         self.vec_env.seed(c.seed)
-        shape = (c.window, self.hierarchy.token_size) if self.hierarchical else None
+        intrinsic = None
+        if self.hierarchical:
+            goal_dim = int(np.prod(self.world.observation_space["achieved_goal"].shape))
+            intrinsic = {
+                "snippet_shape": (c.window, self.hierarchy.token_size),
+                "goal_dim": goal_dim,
+            }
         self.model = ALGOS[self.algo](
-            "MultiInputPolicy", self.vec_env, **sb3_kwargs(c, self.algo, shape)
+            "MultiInputPolicy", self.vec_env, **sb3_kwargs(c, self.algo, intrinsic)
         )
         if self.hierarchical:
-            self.model.replay_buffer.hierarchy = self.hierarchy
+            buffer = self.model.replay_buffer
+            buffer.hierarchy = self.hierarchy
+            world = inflight.wrapper_of(self.vec_env.envs[0], EpisodeLog).env  # step cost incl.
+            buffer.compute_reward = world.compute_reward
         self.eval_env = self._wrap(self._world(), explore=False)
 
     @property
@@ -149,7 +161,7 @@ class NeuralTraining:
         return StepCost(world, self.config.step_cost) if self.config.step_cost else world
 
     def _make_train_env(self):
-        return Monitor(self._wrap(self._world(), explore=True))
+        return Monitor(self._wrap(EpisodeLog(self._world()), explore=True))
 
     def greedy(self, goals: list | None = None, code: int | None = None) -> list[Episode]:
         return evaluate_neural.greedy(self, goals, code)
@@ -157,18 +169,26 @@ class NeuralTraining:
     def summary(self) -> dict:
         return evaluate_neural.summary(self)
 
-    def callback(self, eval_every: int, on_eval, decay_master: bool = True) -> HierarchyCallback:
+    def callback(
+        self, eval_every: int, on_eval, decay_master: bool = True, on_checkpoint=None
+    ) -> HierarchyCallback:
         """The update schedule for ``model.learn`` (none but the hooks for the flat baseline)."""
         hierarchy = self.hierarchy if self.hierarchical else None
         steps = self.config.steps
         return HierarchyCallback(
-            hierarchy, steps, eval_every, on_eval, self.collect_episodes, decay_master
+            hierarchy,
+            steps,
+            eval_every,
+            on_eval,
+            self.collect_episodes,
+            decay_master,
+            on_checkpoint,
         )
 
     def evaluate(self) -> dict:
         """A metrics row: greedy measures plus the training episodes since the last row."""
         row = {"env_steps": self.env_steps, "master_eps": self.hierarchy.master_eps}
-        episodes = self.greedy()
+        episodes = evaluate_neural.evaluation(self)
         row.update(evaluate_neural.measure(self, episodes))
         if self.config.record_training:
             from experiments.episodes import neural_recorded
@@ -226,6 +246,7 @@ class NeuralTraining:
             "snapshots": self.snapshots,
             "model": model_scalars(self.model),
             "replay": buffer_state(self.model.replay_buffer),
+            "inflight": inflight.capture(self),
         }
 
     def save(self, run_dir: Path) -> None:
@@ -245,6 +266,7 @@ class NeuralTraining:
         except ValueError as exc:
             raise ConfigError(str(exc)) from None
         load_buffer_state(self.model.replay_buffer, state["replay"])
+        inflight.restore(self, state["inflight"])
 
 
 def run(
@@ -270,7 +292,7 @@ def run(
         log = TensorBoardLog(run_dir)  # the rows; SB3's own logger writes its losses beside
         training.model.set_logger(configure(str(run_dir / "tb" / "sb3"), ["tensorboard"]))
 
-        def on_eval(t: int) -> bool:
+        def on_eval(t: int) -> None:
             nonlocal started
             training.collect_episodes()
             training.wall_clock_s += time.perf_counter() - started
@@ -280,21 +302,26 @@ def run(
             append_jsonl(run_dir / "metrics.jsonl", row)
             log.row(row, t)
             training.model.logger.dump(t)
-            training.save(run_dir)
             if on_row is not None:
                 on_row(row)
             started = time.perf_counter()
             bar.update(t - bar.n)
             bar.set_postfix(win=f"{row['win_rate']:.2f}")
-            return stop_at is None or t < stop_at
 
-        callback = training.callback(min(c.eval_every, c.steps), on_eval)
+        def on_checkpoint() -> bool:
+            nonlocal started
+            training.wall_clock_s += time.perf_counter() - started
+            training.save(run_dir)
+            started = time.perf_counter()
+            return stop_at is None or training.env_steps < stop_at
+
+        callback = training.callback(min(c.eval_every, c.steps), on_eval, True, on_checkpoint)
         training.model.learn(remaining, callback=callback, reset_num_timesteps=False)
         bar.close()
         log.close()
         if training.env_steps < c.steps:
             return None
-        training.save(run_dir)  # SB3 takes one more gradient step after the last callback
+        training.save(run_dir)  # the last evaluation's step, stored and trained on
     return rundir.write_summary(training, run_dir)
 
 

@@ -26,6 +26,7 @@ class WorldSettings:
     max_episode_steps: int
     physics: dict[str, float]
     render_mode: str | None = None
+    start_noise: float = 0.0
 
 
 def goal_cells(goals: list) -> list[tuple[int, int]]:
@@ -69,6 +70,7 @@ def make_world(s: WorldSettings) -> MultiGoalEnv:
             s.maze or DEFAULT_MAZES["point-maze"],
             train_goals=goal_cells(s.train_goals),
             max_episode_steps=steps,
+            position_noise=s.start_noise,
             physics=s.physics,
         )
     if s.world == "point-arena":

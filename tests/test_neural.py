@@ -8,7 +8,7 @@ import torch
 from gymnasium.utils.env_checker import check_env
 from stable_baselines3.common.vec_env import DummyVecEnv
 
-from agents.neural import FeaturePosterior, Hierarchy, NeuralParams
+from agents.neural import FeaturePosterior, Hierarchy, NeuralParams, balanced_assignment
 from agents.rewards import posterior_reward
 from agents.sb3 import CodeConditionedEnv, IntrinsicReplayBuffer
 from envs.grid import GridMaze
@@ -55,12 +55,20 @@ def test_reselect_mode_charges_the_planner_term_exactly_on_switches():
     assert switches > 0
 
 
-def fill_buffer(h: Hierarchy, env: CodeConditionedEnv, n: int) -> IntrinsicReplayBuffer:
+def fill_buffer(
+    h: Hierarchy, env: CodeConditionedEnv, n: int, relabel_ratio: float = 0.0
+) -> IntrinsicReplayBuffer:
     vec = DummyVecEnv([lambda: env])
     buffer = IntrinsicReplayBuffer(
-        64, vec.observation_space, vec.action_space, snippet_shape=(1, h.token_size)
+        64,
+        vec.observation_space,
+        vec.action_space,
+        snippet_shape=(1, h.token_size),
+        goal_dim=2,
+        relabel_ratio=relabel_ratio,
     )
     buffer.hierarchy = h
+    buffer.compute_reward = env.env.compute_reward
     obs = vec.reset()
     for _ in range(n):
         action = np.array([vec.action_space.sample()])
@@ -83,9 +91,8 @@ def test_intrinsic_reward_is_computed_at_sample_time_from_the_current_posterior(
     rows = np.random.randint(0, buffer.size(), size=32)
     codes = buffer.codes[rows, 0]
     log_q = h.posterior.log_probs(buffer.snippets[rows, 0])[np.arange(32), codes]
-    expected = buffer.base_rewards[rows, 0] + 0.5 * posterior_reward(
-        log_q, h.posterior.log_marginal(codes), 4
-    )
+    base = buffer.env_rewards[rows, 0] + buffer.planner_rewards[rows, 0]
+    expected = base + 0.5 * posterior_reward(log_q, h.posterior.log_marginal(codes), 4)
     np.testing.assert_allclose(before, expected, rtol=1e-5, atol=1e-6)
     with torch.no_grad():
         for p in h.posterior.parameters():
@@ -114,3 +121,89 @@ def test_posterior_learns_to_tell_two_codes_apart(arch):
         opt.step()
     accuracy = (post.log_probs(snippets).argmax(1) == codes).mean()
     assert accuracy > 0.95
+
+
+def test_balanced_assignment_gives_every_code_an_equal_share():
+    rng = np.random.default_rng(0)
+    values = rng.normal(size=(12, 4)) * 50.0 - 200.0  # any reward scale
+    values[:, 0] += 500.0  # every input prefers code 0: a collapsed master
+    p = balanced_assignment(values, temperature=0.5, iterations=50)
+    np.testing.assert_allclose(p.sum(axis=1), 1.0, atol=1e-9)
+    np.testing.assert_allclose(p.sum(axis=0), 12 / 4, atol=1e-6)
+
+
+def collapsed_master(h: Hierarchy) -> None:
+    """Make the master's last layer prefer code 0 for every input, by a wide margin."""
+    with torch.no_grad():
+        last = h.master.net[-1]
+        last.weight.zero_()
+        last.bias.copy_(torch.tensor([10.0, 0.0, 0.0, 0.0]))
+
+
+def test_sinkhorn_master_keeps_every_code_in_use_where_the_greedy_one_collapses():
+    """Four arena goals, a master whose values pick code 0 for all of them: epsilon-greedy at
+    epsilon 0 sends every goal to code 0; the balanced assignment still uses every code, and
+    differently for different goals."""
+    world = PointArena()
+    goals = world.goals[::2]
+    used = {}
+    for assign in ("epsilon", "sinkhorn"):
+        h = Hierarchy(world, NeuralParams(codes=4, master_assign=assign), seed=0)
+        h.master_eps = 0.0
+        with torch.no_grad():  # values differ per goal only slightly: still collapsed on 0
+            h.master.net[-1].weight.mul_(0.01)
+            h.master.net[-1].bias.copy_(torch.tensor([1.0, 0.0, 0.0, 0.0]))
+        env = CodeConditionedEnv(world, h)
+        picks = []
+        for i in range(200):
+            env.reset(seed=i, options={"goal": goals[i % 4]})
+            picks.append(env._code)
+        used[assign] = set(picks)
+    assert used["epsilon"] == {0}
+    assert used["sinkhorn"] == {0, 1, 2, 3}
+
+
+def test_greedy_master_is_unchanged_by_the_assignment_rule():
+    _, h = arena_hierarchy(codes=4)
+    collapsed_master(h)
+    x = np.zeros(h.master.net[0].in_features, dtype=np.float32)
+    assert h.choose_code(x, explore=False, rng=np.random.default_rng(0)) == 0
+
+
+def test_hindsight_relabels_code_goal_and_reward_from_the_episode_future():
+    """Every sampled transition of a finished episode (ratio 1) gets the code the master
+    assigns to a goal the episode reached at or after it, and that goal's env reward."""
+    world, h = arena_hierarchy(codes=4, beta=0.0, master_assign="epsilon")
+    world.max_episode_steps = 10
+    env = CodeConditionedEnv(world, h)
+    buffer = fill_buffer(h, env, 40, relabel_ratio=1.0)  # 4 finished episodes of 10
+    np.random.seed(0)
+    rows = np.random.randint(0, buffer.size(), size=64)
+    np.random.seed(0)
+    samples = buffer.sample(64)
+    codes = samples.observations["code"].view(-1).numpy().astype(np.int64)
+    np.testing.assert_array_equal(codes, samples.next_observations["code"].view(-1).numpy())
+    rewards = samples.rewards.view(-1).numpy()
+    for row, code, reward in zip(rows, codes, rewards, strict=True):
+        start = row - row % 10
+        first = buffer.observations["observation"][start, 0]
+        futures = buffer.next_achieved[row : start + 10, 0]
+        held = np.eye(5, dtype=np.float32)[[4] * len(futures)]
+        x = np.concatenate([np.repeat(first[None], len(futures), 0), futures, held], axis=1)
+        candidates = {
+            (int(c), float(world.compute_reward(buffer.next_achieved[row, 0], g, None)))
+            for c, g in zip(h.values(x).argmax(axis=1), futures, strict=True)
+        }
+        planner = float(buffer.planner_rewards[row, 0])
+        assert any(c == code and r + planner == pytest.approx(reward) for c, r in candidates)
+    assert (rewards == 1.0).any(), "the transition that reached its own future goal is rewarded"
+
+
+def test_hindsight_skips_the_running_episode():
+    world, h = arena_hierarchy(codes=4, beta=0.0)
+    world.max_episode_steps = 100
+    buffer = fill_buffer(h, CodeConditionedEnv(world, h), 20, relabel_ratio=1.0)
+    assert (buffer.ep_length[:20, 0] == 0).all()
+    samples = buffer.sample(32)
+    rows = samples.observations["code"].view(-1).numpy()
+    assert set(rows.astype(int)) <= set(buffer.codes[:20, 0].tolist())

@@ -69,18 +69,46 @@ def tiny_config(**overrides) -> train_neural.NeuralConfig:
     return from_dict(train_neural.NeuralConfig, {**values, **overrides})
 
 
+def rows_without_clock(run_dir) -> list[dict]:
+    rows = [json.loads(line) for line in (run_dir / "metrics.jsonl").read_text().splitlines()]
+    return [{k: v for k, v in r.items() if k != "wall_clock_s"} for r in rows]
+
+
 @pytest.mark.parametrize(
-    "world", [{"world": "point-arena"}, {"world": "point-maze", "train_goals": [[1, 3], [3, 1]]}]
+    "world",
+    [
+        {"world": "point-arena"},
+        {"world": "point-maze", "train_goals": [[1, 3], [3, 1]]},
+        {"world": "point-maze", "train_goals": [[1, 3], [3, 1]], "method": "flat_her"},
+        {"world": "point-maze", "train_goals": [[1, 3], [3, 1]], "code_mode": "reselect"},
+    ],
+    ids=["arena", "maze", "maze-flat", "maze-reselect"],
 )
-def test_interrupted_run_resumes_from_its_checkpoint(tmp_path, world):
-    training = train_neural.start(tiny_config(**world), tmp_path)
-    assert train_neural.run(training, tmp_path, progress=False, stop_at=500) is None
-    resumed = train_neural.resume(tmp_path)
-    assert resumed.env_steps == 500 and len(resumed.history) == 1
-    summary = train_neural.run(resumed, tmp_path, progress=False)
-    assert summary["env_steps"] == 1000
-    lines = (tmp_path / "metrics.jsonl").read_text().splitlines()
-    assert [json.loads(line)["env_steps"] for line in lines] == [500, 1000]
+def test_interrupted_run_resumes_to_the_uninterrupted_numbers(tmp_path, world):
+    """Stopped mid-episode at step 500 and resumed, every metrics row (start noise on, the
+    master's sampling, SAC's, HER's) equals the uninterrupted run's, and so does the end."""
+    config = {**world, "eval_every": 250, "max_episode_steps": 70}
+    whole, cut = tmp_path / "whole", tmp_path / "cut"
+    uninterrupted = train_neural.start(tiny_config(**config), whole)
+    done = train_neural.run(uninterrupted, whole, False)
+    training = train_neural.start(tiny_config(**config), cut)
+    assert train_neural.run(training, cut, progress=False, stop_at=500) is None
+    resumed = train_neural.resume(cut)
+    assert resumed.env_steps == 500 and len(resumed.history) == 2
+    again = train_neural.run(resumed, cut, progress=False)
+    assert rows_without_clock(cut) == rows_without_clock(whole)
+    drop = ("wall_clock_s",)
+    assert {k: v for k, v in again.items() if k not in drop} == {
+        k: v for k, v in done.items() if k not in drop
+    }
+    # the rows of a tiny run are coarse; the learned weights and the stored data are not
+    for a, b in zip(
+        uninterrupted.model.policy.parameters(), resumed.model.policy.parameters(), strict=True
+    ):
+        torch.testing.assert_close(a, b, rtol=0, atol=0)
+    ours, theirs = uninterrupted.model.replay_buffer, resumed.model.replay_buffer
+    assert ours.pos == theirs.pos
+    np.testing.assert_array_equal(ours.actions[: ours.pos], theirs.actions[: theirs.pos])
 
 
 def test_save_then_load_gives_identical_actions_and_codes(tmp_path):
