@@ -64,8 +64,9 @@ class FeaturePosterior(CodePosterior):
     @torch.no_grad()
     def log_probs(self, snippets: np.ndarray) -> np.ndarray:
         """(B, L, D) snippets -> (B, K) log q(c | xi)."""
-        logits = self(torch.as_tensor(snippets, dtype=torch.float32))
-        return torch.log_softmax(logits, dim=-1).numpy().astype(np.float64)
+        device = self.head[0].weight.device
+        logits = self(torch.as_tensor(snippets, dtype=torch.float32, device=device))
+        return torch.log_softmax(logits, dim=-1).cpu().numpy().astype(np.float64)
 
 
 class MasterNetwork(nn.Module):
@@ -86,16 +87,19 @@ class MasterNetwork(nn.Module):
 
 
 def balanced_assignment(values: np.ndarray, temperature: float, iterations: int = 3) -> np.ndarray:
-    """(B, K) master values -> (B, K) assignment probabilities: rows sum to 1, and each code's
-    column holds B / K of the mass (SwAV's Sinkhorn-Knopp equipartition). Values are
-    standardised over the batch first, so the temperature does not depend on the reward scale.
-    A master whose values favour one code for every goal still spreads the goals over codes."""
-    z = (values - values.mean()) / (values.std() + 1e-8) / temperature
-    p = np.exp(z - z.max())
-    n, k = p.shape
+    """(..., B, K) master values -> assignment probabilities: each row sums to 1, and each
+    code's column holds B / K of the mass (SwAV's Sinkhorn-Knopp equipartition). Values are
+    standardised over each (B, K) batch first, so the temperature does not depend on the
+    reward scale. A master whose values favour one code for every goal still spreads the goals
+    over codes."""
+    axes = (-2, -1)
+    z = values - values.mean(axis=axes, keepdims=True)
+    z = z / (z.std(axis=axes, keepdims=True) + 1e-8) / temperature
+    p = np.exp(z - z.max(axis=axes, keepdims=True))
+    n, k = p.shape[-2:]
     for _ in range(iterations):
-        p /= p.sum(axis=0, keepdims=True) * k
-        p /= p.sum(axis=1, keepdims=True) * n
+        p /= p.sum(axis=-2, keepdims=True) * k
+        p /= p.sum(axis=-1, keepdims=True) * n
     return p * n
 
 
@@ -110,22 +114,22 @@ def master_input(obs: dict, held: int, n_codes: int) -> np.ndarray:
 class Hierarchy:
     """Master, posterior and their optimisers; shared by every env wrapper of one run."""
 
-    def __init__(self, env: gym.Env, params: NeuralParams, seed: int) -> None:
-        self.params = params
+    def __init__(self, env: gym.Env, params: NeuralParams, seed: int, device: str = "cpu") -> None:
+        self.params, self.device = params, torch.device(device)
         self.rng = np.random.default_rng(seed)
         obs_space = env.observation_space
         in_size = sum(int(np.prod(obs_space[k].shape)) for k in ("observation", "desired_goal"))
         in_size += params.codes + 1
         self.token_size = snippet_token_size(env)
         self.action_space = env.action_space
-        self.master = MasterNetwork(in_size, params.codes, params.master_hidden)
+        self.master = MasterNetwork(in_size, params.codes, params.master_hidden).to(device)
         self.posterior = FeaturePosterior(
             self.token_size,
             params.window,
             params.codes,
             params.posterior_arch,
             params.posterior_hidden,
-        )
+        ).to(device)
         self.master_opt = torch.optim.Adam(self.master.parameters(), lr=params.master_lr)
         self.posterior_opt = torch.optim.Adam(self.posterior.parameters(), lr=params.posterior_lr)
         self.master_eps = params.master_eps_start
@@ -136,7 +140,11 @@ class Hierarchy:
     @torch.no_grad()
     def values(self, x: np.ndarray) -> np.ndarray:
         """(B, K) master values of the inputs ``x``."""
-        return self.master(torch.as_tensor(x, dtype=torch.float32)).numpy().astype(np.float64)
+        values = self.master(self._tensor(x))
+        return values.cpu().numpy().astype(np.float64)
+
+    def _tensor(self, x: np.ndarray, dtype: torch.dtype = torch.float32) -> torch.Tensor:
+        return torch.as_tensor(x, dtype=dtype, device=self.device)
 
     def choose_code(self, x: np.ndarray, explore: bool, rng: np.random.Generator) -> int:
         """The greedy code for master input ``x``; when exploring, a uniform one with prob.
@@ -163,6 +171,18 @@ class Hierarchy:
             values = balanced_assignment(values, self.params.assign_temperature)
         return values.argmax(axis=1)
 
+    def goal_codes(self, observations: np.ndarray, goals: np.ndarray) -> np.ndarray:
+        """(n, G) codes the master assigns to each of ``goals`` (G, D) from each of
+        ``observations`` (n, d) at an episode's start: balanced over the G goals (sinkhorn)."""
+        n, g = len(observations), len(goals)
+        held = np.zeros((n * g, self.params.codes + 1), dtype=np.float32)
+        held[:, -1] = 1.0  # at an episode's start no code is being followed
+        x = np.concatenate([np.repeat(observations, g, 0), np.tile(goals, (n, 1)), held], axis=1)
+        values = self.values(x).reshape(n, g, -1)
+        if self.params.master_assign == "sinkhorn" and g > 1:
+            values = balanced_assignment(values, self.params.assign_temperature)
+        return values.argmax(axis=-1)
+
     def intrinsic_reward(self, snippets: np.ndarray, codes: np.ndarray) -> np.ndarray:
         """Posterior term log q(c|xi) - log p(c), batched, bounded as on the grid."""
         log_q = self.posterior.log_probs(snippets)[np.arange(len(codes)), codes]
@@ -170,8 +190,8 @@ class Hierarchy:
 
     # ----------------------------------------------------------------- learning
     def posterior_step(self, snippets: np.ndarray, codes: np.ndarray) -> float:
-        logits = self.posterior(torch.as_tensor(snippets, dtype=torch.float32))
-        loss = nn.functional.cross_entropy(logits, torch.as_tensor(codes, dtype=torch.long))
+        logits = self.posterior(self._tensor(snippets))
+        loss = nn.functional.cross_entropy(logits, self._tensor(codes, torch.long))
         self.posterior_opt.zero_grad()
         loss.backward()
         self.posterior_opt.step()
@@ -186,11 +206,12 @@ class Hierarchy:
         p, loss = self.params, 0.0
         for _ in range(p.master_grad_steps):
             i = self.rng.integers(len(code), size=min(p.master_batch, len(code)))
-            with torch.no_grad():
-                boot = self.master(torch.as_tensor(x1[i])).max(dim=1).values.numpy()
+            boot = self.values(x1[i]).max(axis=1)
             target = smdp_target(ret[i], k[i], boot, terminal[i], p.master_gamma)
-            q = self.master(torch.as_tensor(x0[i]))[torch.arange(len(i)), torch.as_tensor(code[i])]
-            err = nn.functional.smooth_l1_loss(q, torch.as_tensor(target, dtype=torch.float32))
+            q = self.master(self._tensor(x0[i])).gather(
+                1, self._tensor(code[i], torch.long)[:, None]
+            )
+            err = nn.functional.smooth_l1_loss(q[:, 0], self._tensor(target))
             self.master_opt.zero_grad()
             err.backward()
             self.master_opt.step()

@@ -176,9 +176,30 @@ class IntrinsicReplayBuffer(DictReplayBuffer):
         self.ep_start = np.zeros(shape, dtype=np.int64)
         self.ep_length = np.zeros(shape, dtype=np.int64)  # 0 while running or overwritten
         self._current_ep_start = np.zeros(self.n_envs, dtype=np.int64)
+        self.reached = np.full(shape, -1, dtype=np.int64)  # training goal reached from here
+        self.targets = np.zeros((0, goal_dim))
+        self.target_success: Callable | None = None
         self.relabel_ratio = relabel_ratio
         self.hierarchy: Hierarchy | None = None
         self.compute_reward: Callable | None = None  # the world's, step cost included
+
+    def set_targets(self, goals: np.ndarray, is_success: Callable) -> None:
+        """The training goals (as ``desired_goal`` vectors) a code-only worker relabels with;
+        episodes stored before a change no longer relabel."""
+        self.targets, self.target_success = np.asarray(goals, dtype=np.float64), is_success
+        self.reached[:] = -1
+
+    def _mark_reached(self, start: int, length: int, e: int) -> None:
+        """For each step of a finished episode, the first training goal reached at or after it."""
+        if self.target_success is None or not len(self.targets):
+            return
+        rows = np.arange(start, start + length) % self.buffer_size
+        hits = self.target_success(self.next_achieved[rows, e][:, None, :], self.targets[None])
+        upcoming = -1
+        for t in range(length - 1, -1, -1):
+            if hits[t].any():
+                upcoming = int(np.argmax(hits[t]))
+            self.reached[rows[t], e] = upcoming
 
     def add(self, obs, next_obs, action, reward, done, infos) -> None:
         """Also: the worker bootstraps under the code that acted (each code's worker is its
@@ -201,6 +222,7 @@ class IntrinsicReplayBuffer(DictReplayBuffer):
             start = self._current_ep_start[e]
             length = (self.pos - start) % self.buffer_size or self.buffer_size
             self.ep_length[np.arange(start, start + length) % self.buffer_size, e] = length
+            self._mark_reached(start, length, e)
             self._current_ep_start[e] = self.pos
 
     def _get_samples(self, batch_inds, env=None):
@@ -213,7 +235,10 @@ class IntrinsicReplayBuffer(DictReplayBuffer):
         relabel = np.random.uniform(size=len(pos)) < self.relabel_ratio
         relabel &= self.ep_length[pos, e] > 0
         if h is not None and relabel.any():
-            codes[relabel], env_reward[relabel], goals = self._hindsight(pos[relabel], e[relabel])
+            rows = np.flatnonzero(relabel)
+            rows, codes[rows], env_reward[rows], goals = self._hindsight(rows, pos[rows], e[rows])
+            relabel[:] = False
+            relabel[rows] = True
             samples = self._with_codes(samples, codes, relabel, goals)
         reward = env_reward + self.planner_rewards[pos, e]
         if h is not None and h.params.beta != 0.0:
@@ -221,19 +246,26 @@ class IntrinsicReplayBuffer(DictReplayBuffer):
         rewards = torch.as_tensor(reward, dtype=torch.float32, device=self.device).view(-1, 1)
         return samples._replace(rewards=rewards)
 
-    def _hindsight(self, pos: np.ndarray, e: np.ndarray):
-        """For transitions (pos, e): a goal reached later in their episode (inclusive), the
-        master's code for it from the episode's first observation, the env reward for it."""
-        start, length = self.ep_start[pos, e], self.ep_length[pos, e]
-        offset = np.random.randint((pos - start) % self.buffer_size, length)
-        goals = self.next_achieved[(start + offset) % self.buffer_size, e]
+    def _hindsight(self, rows: np.ndarray, pos: np.ndarray, e: np.ndarray):
+        """For transitions (pos, e) (``rows`` of the batch): the rows that relabel, with their
+        code, env reward and goal."""
         h = self.hierarchy
+        start, length = self.ep_start[pos, e], self.ep_length[pos, e]
         first_obs = self.observations["observation"][start, e].reshape(len(pos), -1)
-        held = np.zeros((len(pos), h.params.codes + 1), dtype=np.float32)
-        held[:, -1] = 1.0  # at an episode's start no code is being followed
-        codes = h.assign_codes(np.concatenate([first_obs, goals, held], axis=1))
+        if h.params.worker_goal:  # any point reached later: HER's future strategy
+            offset = np.random.randint((pos - start) % self.buffer_size, length)
+            goals = self.next_achieved[(start + offset) % self.buffer_size, e].astype(np.float64)
+            held = np.zeros((len(pos), h.params.codes + 1), dtype=np.float32)
+            held[:, -1] = 1.0
+            codes = h.assign_codes(np.concatenate([first_obs, goals, held], axis=1))
+        else:  # a training goal reached later, with the master's code for it
+            target = self.reached[pos, e]
+            keep = target >= 0
+            rows, pos, e, target, first_obs = (v[keep] for v in (rows, pos, e, target, first_obs))
+            goals = self.targets[target]
+            codes = h.goal_codes(first_obs, self.targets)[np.arange(len(target)), target]
         reward = self.compute_reward(self.next_achieved[pos, e], goals, None)
-        return codes, np.asarray(reward, dtype=np.float64).reshape(-1), goals
+        return rows, codes, np.asarray(reward, dtype=np.float64).reshape(-1), goals
 
     def _with_codes(self, samples, codes: np.ndarray, relabel: np.ndarray, goals: np.ndarray):
         """The samples with the (relabelled) codes in both observations, and the relabelled
@@ -245,7 +277,8 @@ class IntrinsicReplayBuffer(DictReplayBuffer):
             out["code"] = torch.as_tensor(codes, device=code.device).view(code.shape).to(code.dtype)
             if "desired_goal" in obs:
                 goal = obs["desired_goal"].clone()
-                goal[torch.as_tensor(relabel)] = torch.as_tensor(goals, dtype=goal.dtype)
+                mask = torch.as_tensor(relabel, device=goal.device)
+                goal[mask] = torch.as_tensor(goals, dtype=goal.dtype, device=goal.device)
                 out["desired_goal"] = goal
             return out
 
@@ -365,8 +398,8 @@ def load_worker(model: BaseAlgorithm, path: Path, scalars: dict) -> None:
     (``load_data=False``, ``weights_only``) into a model built from the config.
     Raises ValueError naming the file when it is damaged."""
     try:
-        _, params, variables = load_from_zip_file(path, device="cpu", load_data=False)
-        model.set_parameters(params, exact_match=True, device="cpu")
+        _, params, variables = load_from_zip_file(path, device=model.device, load_data=False)
+        model.set_parameters(params, exact_match=True, device=model.device)
     except (OSError, ValueError, RuntimeError, KeyError, zipfile.BadZipFile) as exc:
         raise ValueError(f"worker {str(path)!r} is damaged: {exc}") from None
     for name, value in (variables or {}).items():

@@ -47,6 +47,10 @@ class MultiGoalEnv(gym.Env, Generic[GoalT]):
         inner = getattr(self, "_env", None)
         return [self.np_random] + ([inner.np_random] if inner is not None else [])
 
+    def goal_vector(self, goal: Any) -> np.ndarray:
+        """The ``desired_goal`` array of a goal from the goal list."""
+        return np.asarray(self.check_goal(goal), dtype=np.float64).reshape(-1)
+
     @property
     def start_noise(self) -> float:
         """How far a reset may move the start from its nominal place (0: resets repeat)."""
@@ -107,21 +111,33 @@ class MultiGoalEnv(gym.Env, Generic[GoalT]):
         return tuple(np.round(arr.reshape(-1), 9).tolist())
 
 
-class StepCost(gym.Wrapper):
-    """Subtract ``cost`` from every reward, in ``step`` and in ``compute_reward`` (so HER's
-    relabelled rewards carry it too): with cost 1, success rewards 1 / 0 become HER's 0 / -1.
+class TrainingReward(gym.Wrapper):
+    """The reward a learner trains on, in ``step`` and in ``compute_reward`` alike (so HER's
+    relabelled rewards are the same function): the sparse success reward, or with ``dense``
+    minus the distance to the goal (gymnasium-robotics' ``HandReachDense``), minus ``cost``
+    per step. Success, and so termination and every reported number, stays the world's test.
 
-    With termination on success this makes ending the episode worth something; SAC's entropy
-    bonus otherwise pays a worker for staying alive, and it learns to avoid the goal.
+    A step cost of 1 turns success rewards 1 / 0 into HER's 0 / -1: with termination on
+    success, ending the episode is then worth something; SAC's entropy bonus otherwise pays a
+    worker for staying alive, and it learns to avoid the goal.
     """
 
-    def __init__(self, env: gym.Env, cost: float) -> None:
+    def __init__(self, env: gym.Env, cost: float = 0.0, dense: bool = False) -> None:
         super().__init__(env)
-        self.cost = cost
+        self.cost, self.dense = cost, dense
 
     def step(self, action):
         obs, reward, terminated, truncated, info = self.env.step(action)
+        if self.dense:
+            reward = -float(self._distance(obs["achieved_goal"], obs["desired_goal"]))
         return obs, reward - self.cost, terminated, truncated, info
 
     def compute_reward(self, achieved_goal, desired_goal, info):
+        if self.dense:
+            return -self._distance(achieved_goal, desired_goal) - self.cost
         return self.env.unwrapped.compute_reward(achieved_goal, desired_goal, info) - self.cost
+
+    @staticmethod
+    def _distance(achieved_goal, desired_goal) -> np.ndarray:
+        diff = np.asarray(achieved_goal, dtype=np.float64) - np.asarray(desired_goal)
+        return np.linalg.norm(diff, axis=-1)

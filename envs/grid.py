@@ -77,6 +77,9 @@ class GridMaze(MultiGoalEnv[Cell]):
         self.goal_id = self.spec_maze.index(self.goal)
         self._goal_code = self._codes[self.goal_id]
 
+    def goal_vector(self, goal: Any) -> np.ndarray:
+        return np.asarray(self._codes[self.spec_maze.index(self.check_goal(goal))], np.float64)
+
     def is_success(self, achieved_goal: np.ndarray, desired_goal: np.ndarray) -> np.ndarray:
         if self.obs_mode == "index":  # SB3 / HER hand Discrete goals over as (batch, 1)
             same = np.asarray(achieved_goal == desired_goal)

@@ -93,6 +93,9 @@ class PointMaze(MultiGoalEnv[Cell]):
     def start_noise(self) -> float:
         return float(self._env.position_noise_range)
 
+    def goal_vector(self, goal: Any) -> np.ndarray:
+        return np.asarray(self.spec_maze.cell_to_xy(self.check_goal(goal)), dtype=np.float64)
+
     def _on_goal_changed(self) -> None:
         self._env.goal = self.spec_maze.cell_to_xy(self.goal)
         self._env.update_target_site_pos()

@@ -23,6 +23,8 @@ def adapt(training, goals: list, config: AdaptConfig) -> list[tuple[int, float]]
     for env in training.vec_env.envs:
         env.unwrapped.set_train_goals(goals)
     training.model._last_obs = None  # SB3 resets: the first episode already has a new goal
+    if training.hierarchical:
+        training.set_relabel_targets()
     training.hierarchy.master_eps = config.adapt_master_eps
 
     def success() -> float:

@@ -91,6 +91,7 @@ def capture(training) -> dict:
         "ep_success_buffer": list(model.ep_success_buffer or []),
         "numpy": np.random.get_state(),
         "torch": torch.get_rng_state(),
+        "cuda": torch.cuda.get_rng_state_all() if torch.cuda.is_available() else [],
         "python": random.getstate(),
     }
 
@@ -117,4 +118,6 @@ def restore(training, state: dict) -> None:
     training.vec_env._seeds = [None] * training.vec_env.num_envs  # the first reset's seed was used
     np.random.set_state(state["numpy"])
     torch.set_rng_state(state["torch"])
+    if state["cuda"]:
+        torch.cuda.set_rng_state_all(state["cuda"])
     random.setstate(state["python"])

@@ -18,7 +18,9 @@ from experiments.worlds import WorldSettings
 
 World = Literal["grid", "point-maze", "point-arena", "hand"]
 Method = Literal["ihrl", "flat_her"]
-Algo = Literal["auto", "dqn", "sac", "ddpg"]
+Algo = Literal["auto", "dqn", "sac", "ddpg", "tqc"]
+Reward = Literal["sparse", "dense"]
+Device = Literal["auto", "cpu", "cuda"]
 GridMethod = Literal["ihrl", "ihrl_uvfa", "mlsh_warmup", "scratch", "scratch_zero"]
 GRID_METHODS: tuple[str, ...] = GridMethod.__args__
 
@@ -126,7 +128,20 @@ class NeuralConfig(NeuralParams):
     method: Method = param(
         "ihrl", "ihrl: the hierarchy; flat_her: goal-conditioned SB3 + HER, no hierarchy"
     )
-    algo: Algo = param("auto", "SB3 worker; auto: dqn for discrete actions, sac otherwise")
+    algo: Algo = param(
+        "auto",
+        "SB3 worker (tqc: sb3-contrib's TQC); auto: dqn for discrete actions, sac otherwise",
+    )
+    reward: Reward = param(
+        "sparse",
+        "training reward of both methods: sparse success, or dense (minus the distance to the "
+        "goal); success is the world's threshold either way",
+    )
+    device: Device = param(
+        "cpu",
+        "torch device of the SB3 worker and the hierarchy's networks; auto: cuda where torch "
+        "sees a GPU (bit-exact resume is guaranteed on cpu)",
+    )
     seed: int = param(0, "seed of every random choice of the run", low=0, high=2**31 - 1)
     steps: int = param(100_000, "env steps of training", low=1)
     eval_every: int = param(5000, "env steps between greedy evaluations and checkpoints", low=1)
@@ -164,7 +179,7 @@ class NeuralConfig(NeuralParams):
         high=64,
     )
     step_cost: float = param(
-        0.0, "subtracted from every env reward, both methods", low=0.0, high=100.0
+        0.0, "subtracted from every training reward, both methods", low=0.0, high=100.0
     )
     record_training: bool = param(
         False, "write training.rrd: each evaluation's greedy paths over env steps"

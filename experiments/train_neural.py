@@ -16,6 +16,7 @@ from typing import Any
 
 import numpy as np
 import torch
+from sb3_contrib import TQC
 from stable_baselines3 import DDPG, DQN, SAC, HerReplayBuffer
 from stable_baselines3.common.base_class import BaseAlgorithm
 from stable_baselines3.common.logger import configure
@@ -35,7 +36,7 @@ from agents.sb3 import (
     load_worker,
     model_scalars,
 )
-from envs.goal_env import MultiGoalEnv, StepCost
+from envs.goal_env import MultiGoalEnv, TrainingReward
 from experiments import checkpoint, evaluate_neural, inflight, rundir
 from experiments.config import ConfigError, check_memory
 from experiments.inflight import EpisodeLog
@@ -50,7 +51,7 @@ from experiments.settings import NeuralConfig
 from experiments.tblog import TensorBoardLog
 from experiments.worlds import make_world
 
-ALGOS: dict[str, type[BaseAlgorithm]] = {"dqn": DQN, "sac": SAC, "ddpg": DDPG}
+ALGOS: dict[str, type[BaseAlgorithm]] = {"dqn": DQN, "sac": SAC, "ddpg": DDPG, "tqc": TQC}
 KIND = "neural"
 
 
@@ -77,7 +78,7 @@ def sb3_kwargs(c: NeuralConfig, algo: str, intrinsic: dict | None) -> dict[str, 
         "gradient_steps": c.gradient_steps,
         "policy_kwargs": {"net_arch": list(c.net_arch)},
         "seed": c.seed,
-        "device": "cpu",
+        "device": torch_device(c.device),
         "verbose": 0,
     }
     if algo == "dqn":
@@ -100,6 +101,17 @@ def sb3_kwargs(c: NeuralConfig, algo: str, intrinsic: dict | None) -> dict[str, 
     return kwargs
 
 
+def torch_device(name: str) -> str:
+    """``auto`` -> cuda where torch sees a GPU, else cpu; ``cuda`` without one is an error."""
+    if name == "auto":
+        return "cuda" if torch.cuda.is_available() else "cpu"
+    if name == "cuda" and not torch.cuda.is_available():
+        raise ConfigError(
+            "device 'cuda' asked for, but torch sees no GPU; use --device auto or cpu"
+        )
+    return name
+
+
 def check_buffer_memory(c: NeuralConfig, world: MultiGoalEnv) -> None:
     """Refuse, with the estimate, a replay buffer that will not fit (SB3 preallocates it):
     observations twice (obs and next obs), action, and the hierarchy's snippets."""
@@ -120,7 +132,7 @@ class NeuralTraining:
         self.world = make_world(c.world_settings())  # fails here on a bad maze / goal / world
         self.algo = algo_name(c, self.world)
         check_buffer_memory(c, self.world)
-        self.hierarchy = Hierarchy(self.world, c, seed=c.seed)
+        self.hierarchy = Hierarchy(self.world, c, seed=c.seed, device=torch_device(c.device))
         self.history: list[dict] = []
         self.snapshots: list = []  # (env steps, recorded greedy episodes) when recording
         self.wall_clock_s = 0.0
@@ -142,7 +154,14 @@ class NeuralTraining:
             buffer.hierarchy = self.hierarchy
             world = inflight.wrapper_of(self.vec_env.envs[0], EpisodeLog).env  # step cost incl.
             buffer.compute_reward = world.compute_reward
+            self.set_relabel_targets()
         self.eval_env = self._wrap(self._world(), explore=False)
+
+    def set_relabel_targets(self) -> None:
+        """The training goals a code-only worker's hindsight relabels with (after a change)."""
+        world: MultiGoalEnv = self.vec_env.envs[0].unwrapped
+        vectors = [world.goal_vector(g) for g in world.train_goals]
+        self.model.replay_buffer.set_targets(np.stack(vectors), world.is_success)
 
     @property
     def hierarchical(self) -> bool:
@@ -157,8 +176,10 @@ class NeuralTraining:
 
     def _world(self):
         """A fresh world with the rewards training sees (the step cost included)."""
-        world = make_world(self.config.world_settings())
-        return StepCost(world, self.config.step_cost) if self.config.step_cost else world
+        c = self.config
+        world = make_world(c.world_settings())
+        dense = c.reward == "dense"
+        return TrainingReward(world, c.step_cost, dense) if c.step_cost or dense else world
 
     def _make_train_env(self):
         return Monitor(self._wrap(EpisodeLog(self._world()), explore=True))

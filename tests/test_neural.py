@@ -170,10 +170,10 @@ def test_greedy_master_is_unchanged_by_the_assignment_rule():
     assert h.choose_code(x, explore=False, rng=np.random.default_rng(0)) == 0
 
 
-def test_hindsight_relabels_code_goal_and_reward_from_the_episode_future():
-    """Every sampled transition of a finished episode (ratio 1) gets the code the master
-    assigns to a goal the episode reached at or after it, and that goal's env reward."""
-    world, h = arena_hierarchy(codes=4, beta=0.0, master_assign="epsilon")
+def test_hindsight_with_a_goal_seeing_worker_relabels_with_any_point_reached_later():
+    """Every sampled transition of a finished episode (ratio 1) gets a goal the episode
+    reached at or after it, the master's code for that goal and its env reward."""
+    world, h = arena_hierarchy(codes=4, beta=0.0, master_assign="epsilon", worker_goal=True)
     world.max_episode_steps = 10
     env = CodeConditionedEnv(world, h)
     buffer = fill_buffer(h, env, 40, relabel_ratio=1.0)  # 4 finished episodes of 10
@@ -183,20 +183,49 @@ def test_hindsight_relabels_code_goal_and_reward_from_the_episode_future():
     samples = buffer.sample(64)
     codes = samples.observations["code"].view(-1).numpy().astype(np.int64)
     np.testing.assert_array_equal(codes, samples.next_observations["code"].view(-1).numpy())
+    goals = samples.observations["desired_goal"].numpy()
     rewards = samples.rewards.view(-1).numpy()
-    for row, code, reward in zip(rows, codes, rewards, strict=True):
+    for row, code, goal, reward in zip(rows, codes, goals, rewards, strict=True):
         start = row - row % 10
-        first = buffer.observations["observation"][start, 0]
         futures = buffer.next_achieved[row : start + 10, 0]
-        held = np.eye(5, dtype=np.float32)[[4] * len(futures)]
-        x = np.concatenate([np.repeat(first[None], len(futures), 0), futures, held], axis=1)
-        candidates = {
-            (int(c), float(world.compute_reward(buffer.next_achieved[row, 0], g, None)))
-            for c, g in zip(h.values(x).argmax(axis=1), futures, strict=True)
-        }
+        (hit,) = np.flatnonzero(np.all(np.isclose(futures, goal, atol=1e-6), axis=1))[:1]
+        first = buffer.observations["observation"][start, 0]
+        x = np.concatenate([first, futures[hit], np.eye(5, dtype=np.float32)[4]])
+        assert code == h.values(x[None])[0].argmax()
         planner = float(buffer.planner_rewards[row, 0])
-        assert any(c == code and r + planner == pytest.approx(reward) for c, r in candidates)
+        expected = float(world.compute_reward(buffer.next_achieved[row, 0], goal, None))
+        assert reward == pytest.approx(expected + planner)
     assert (rewards == 1.0).any(), "the transition that reached its own future goal is rewarded"
+
+
+def test_hindsight_of_a_code_only_worker_relabels_with_training_goals_reached_later():
+    """Without the goal in its view a code means one goal: a transition relabels only when its
+    episode reached a training goal later, with that goal's code (balanced over the goals)."""
+    world, h = arena_hierarchy(codes=4, beta=0.0)
+    world.max_episode_steps = 10
+    buffer = fill_buffer(h, CodeConditionedEnv(world, h), 40, relabel_ratio=1.0)
+    targets = np.array([[0.2, 0.0], [-0.2, 0.0]])  # far from where random actions go
+    buffer.next_achieved[3, 0], buffer.next_achieved[25, 0] = targets
+    buffer.set_targets(targets, world.is_success)
+    for start in (0, 10, 20, 30):
+        buffer._mark_reached(start, 10, 0)
+    assert buffer.reached[:, 0].tolist()[:40] == [0] * 4 + [-1] * 16 + [1] * 6 + [-1] * 14
+    np.random.seed(1)
+    rows = np.random.randint(0, buffer.size(), size=128)
+    np.random.seed(1)
+    samples = buffer.sample(128)
+    codes = samples.observations["code"].view(-1).numpy().astype(np.int64)
+    rewards = samples.rewards.view(-1).numpy()
+    first = buffer.observations["observation"][rows - rows % 10, 0]
+    goal_codes = h.goal_codes(first, targets)
+    for i, row in enumerate(rows):
+        target = buffer.reached[row, 0]
+        if target < 0:
+            assert codes[i] == buffer.codes[row, 0]
+            continue
+        assert codes[i] == goal_codes[i, target]
+        expected = float(world.compute_reward(buffer.next_achieved[row, 0], targets[target], None))
+        assert rewards[i] == pytest.approx(expected + buffer.planner_rewards[row, 0])
 
 
 def test_hindsight_skips_the_running_episode():

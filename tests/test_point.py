@@ -81,12 +81,26 @@ def test_bad_goals_and_physics_raise_one_line_errors(make, match):
 
 
 def test_step_cost_shifts_step_and_relabelled_rewards_alike():
-    from envs.goal_env import StepCost
+    from envs.goal_env import TrainingReward
 
-    env = StepCost(PointMaze("u_maze"), 1.0)
+    env = TrainingReward(PointMaze("u_maze"), 1.0)
     env.reset(seed=0)
     _, reward, *_ = env.step(np.zeros(2, dtype=np.float32))
     assert reward == -1.0
     ag = np.array([[0.0, 0.0], [1.0, 1.0]])
     relabelled = env.get_wrapper_attr("compute_reward")(ag, np.zeros((2, 2)), {})
     np.testing.assert_array_equal(relabelled, [0.0, -1.0])
+
+
+def test_dense_reward_is_minus_the_distance_in_step_and_relabelling_success_unchanged():
+    from envs.goal_env import TrainingReward
+
+    env = TrainingReward(PointMaze("u_maze"), 0.5, dense=True)
+    obs, _ = env.reset(seed=0)
+    obs, reward, terminated, _, info = env.step(np.zeros(2, dtype=np.float32))
+    distance = np.linalg.norm(obs["achieved_goal"] - obs["desired_goal"])
+    assert reward == pytest.approx(-distance - 0.5)
+    assert terminated == info["is_success"] == bool(distance <= 0.45)
+    ag = np.array([[0.0, 0.0], [3.0, 4.0]])
+    relabelled = env.get_wrapper_attr("compute_reward")(ag, np.zeros((2, 2)), {})
+    np.testing.assert_allclose(relabelled, [-0.5, -5.5])
