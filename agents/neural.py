@@ -88,13 +88,15 @@ class MasterNetwork(nn.Module):
 
 def balanced_assignment(values: np.ndarray, temperature: float, iterations: int = 3) -> np.ndarray:
     """(..., B, K) master values -> assignment probabilities: each row sums to 1, and each
-    code's column holds B / K of the mass (SwAV's Sinkhorn-Knopp equipartition). Values are
-    standardised over each (B, K) batch first, so the temperature does not depend on the
-    reward scale. A master whose values favour one code for every goal still spreads the goals
-    over codes."""
+    code's column holds B / K of the mass (SwAV's Sinkhorn-Knopp equipartition). Each row's
+    preferences among codes (values minus the row's mean) are scaled by their spread over the
+    batch, so the temperature depends neither on the reward scale nor on how much the goals'
+    values differ. A master whose values favour one code for every goal still spreads the
+    goals over codes."""
+    advantage = values - values.mean(axis=-1, keepdims=True)  # Sinkhorn ignores row shifts
+    scale = advantage.std(axis=(-2, -1), keepdims=True) + 1e-8
+    z = advantage / scale / temperature
     axes = (-2, -1)
-    z = values - values.mean(axis=axes, keepdims=True)
-    z = z / (z.std(axis=axes, keepdims=True) + 1e-8) / temperature
     p = np.exp(z - z.max(axis=axes, keepdims=True))
     n, k = p.shape[-2:]
     for _ in range(iterations):

@@ -77,12 +77,22 @@ class CodeConditionedEnv(gym.Wrapper):
 
     def _close_segment(self, obs: dict, terminal: bool) -> np.ndarray:
         """Queue the running segment for the master; returns its input at ``obs``."""
-        seg = self._seg
-        x = master_input(obs, seg.code, self.hierarchy.params.codes)
-        closed = (seg.start, seg.code, seg.ret, seg.steps, x, float(terminal))
+        seg, h = self._seg, self.hierarchy
+        x = master_input(obs, seg.code, h.params.codes)
         if self.explore:
-            self.hierarchy.segments.append(closed)
+            ret = seg.ret + h.params.beta * self._segment_bonus(seg)
+            h.segments.append((seg.start, seg.code, ret, seg.steps, x, float(terminal)))
         return x
+
+    def _segment_bonus(self, seg: Segment) -> float:
+        """The segment's discounted posterior reward under the posterior of now: the master
+        maximises the worker's whole objective, so it prefers codes whose behaviour the
+        posterior recognises where they are used (which binds one code to one goal)."""
+        if self.hierarchy.params.beta == 0.0:
+            return 0.0
+        snippets = np.stack(self._episode.snippets[-seg.steps :])
+        bonus = self.hierarchy.intrinsic_reward(snippets, np.full(seg.steps, seg.code))
+        return float(np.sum(self.hierarchy.params.master_gamma ** np.arange(seg.steps) * bonus))
 
     def _next_window(self, action) -> np.ndarray:
         """A new (L, D) window: the old one shifted by a step, then (achieved goal, action, 1)."""
