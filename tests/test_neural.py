@@ -236,3 +236,21 @@ def test_hindsight_skips_the_running_episode():
     samples = buffer.sample(32)
     rows = samples.observations["code"].view(-1).numpy()
     assert set(rows.astype(int)) <= set(buffer.codes[:20, 0].tolist())
+
+
+def test_master_segment_return_holds_the_posterior_term_the_worker_is_paid():
+    world, h = arena_hierarchy(codes=4, beta=0.5, master_gamma=0.9)
+    world.max_episode_steps = 12
+    env = CodeConditionedEnv(world, h)
+    env.reset(seed=0)
+    env_rewards, done = [], False
+    while not done:
+        _, _, term, trunc, info = env.step(env.action_space.sample())
+        env_rewards.append(info["env_reward"])
+        done = term or trunc
+    ((_, code, ret, steps, _, _),) = h.segments
+    (episode,) = env.take_episodes()
+    bonus = h.intrinsic_reward(np.stack(episode.snippets), np.full(steps, code))
+    discount = 0.9 ** np.arange(steps)
+    assert ret == pytest.approx(float(discount @ np.asarray(env_rewards) + 0.5 * discount @ bonus))
+    assert (bonus != 0).any()
