@@ -149,21 +149,24 @@ class Hierarchy:
         return torch.as_tensor(x, dtype=dtype, device=self.device)
 
     def choose_code(self, x: np.ndarray, explore: bool, rng: np.random.Generator) -> int:
-        """The greedy code for master input ``x``; when exploring, a uniform one with prob.
-        ``master_eps``, else (sinkhorn) one sampled from the balanced assignment of ``x``
-        among the recent decisions. ``rng`` is the env's own seeded RNG, so an episode replays
-        exactly from its reset seed."""
+        """The code for master input ``x``. Sinkhorn: the balanced assignment of ``x`` among
+        the recent training decisions, sampled when exploring, its most likely code when
+        greedy, so the master cannot send every goal to one code even where its values do
+        not tell codes apart (a goal-seeing worker). Epsilon: the greedy code. Exploring, a
+        uniform code with prob. ``master_eps`` first. ``rng`` is the env's own seeded RNG, so
+        an episode replays exactly from its reset seed."""
         p = self.params
-        if not explore:
+        if explore:
+            self.decisions.append(x)
+            if rng.random() < self.master_eps:
+                return int(rng.integers(p.codes))
+        if p.master_assign == "epsilon" or not self.decisions:
             return int(self.values(x[None])[0].argmax())
-        self.decisions.append(x)
-        if rng.random() < self.master_eps:
-            return int(rng.integers(p.codes))
-        if p.master_assign == "epsilon":
-            return int(self.values(x[None])[0].argmax())
-        batch = np.stack(self.decisions)
-        probs = balanced_assignment(self.values(batch), p.assign_temperature)[-1]
-        return int(rng.choice(p.codes, p=probs / probs.sum()))
+        context = list(self.decisions) if explore else [*self.decisions, x]
+        probs = balanced_assignment(self.values(np.stack(context)), p.assign_temperature)[-1]
+        if explore:
+            return int(rng.choice(p.codes, p=probs / probs.sum()))
+        return int(probs.argmax())
 
     def assign_codes(self, x: np.ndarray) -> np.ndarray:
         """Codes for a batch of master inputs (hindsight relabelling): the balanced
