@@ -2,9 +2,9 @@
 
 Every entry runs in the same process, one after the other, with random actions, so the ratios
 compare like with like: raw gymnasium-robotics ``PointMazeEnv``; our :class:`PointMaze`; the
-full env side of a hierarchy run (``DummyVecEnv(Monitor(CodeConditionedEnv(PointMaze)))``
-plus ``IntrinsicReplayBuffer.add``) against the flat baseline's env side (the same without the
-code wrapper, into SB3's plain ``DictReplayBuffer``); and SAC gradient updates per second.
+full env side of a hierarchy run (the vec env, wrappers and intrinsic replay buffer its
+training builds) against the flat baseline's (its HER buffer, no code wrapper); and SAC
+gradient updates per second.
 """
 
 from __future__ import annotations
@@ -17,14 +17,10 @@ from pathlib import Path
 import numpy as np
 import torch
 from stable_baselines3 import SAC
-from stable_baselines3.common.buffers import DictReplayBuffer
-from stable_baselines3.common.monitor import Monitor
-from stable_baselines3.common.vec_env import DummyVecEnv
 
-from agents.neural import Hierarchy
-from agents.params import NeuralParams
-from agents.sb3 import CodeConditionedEnv, IntrinsicReplayBuffer
 from envs.point import PointMaze
+from experiments.settings import NeuralConfig
+from experiments.train_neural import NeuralTraining
 
 
 def raw_point_maze(maze: str):
@@ -47,31 +43,20 @@ def bench_env(env, steps: int, seed: int) -> float:
     return steps / (time.perf_counter() - start)
 
 
-def bench_env_side(maze: str, hierarchical: bool, steps: int, seed: int) -> float:
-    """Vectorised env stepping plus the replay-buffer write, as SB3's collection loop does."""
-    world = PointMaze(maze)
-    if hierarchical:
-        h = Hierarchy(world, NeuralParams(codes=4), seed=seed)
-        env = CodeConditionedEnv(world, h)
-        vec = DummyVecEnv([lambda: Monitor(env)])
-        buffer = IntrinsicReplayBuffer(
-            steps,
-            vec.observation_space,
-            vec.action_space,
-            snippet_shape=(1, h.token_size),
-            goal_dim=2,
-        )
-    else:
-        vec = DummyVecEnv([lambda: Monitor(world)])
-        buffer = DictReplayBuffer(steps, vec.observation_space, vec.action_space)
-    vec.seed(seed)
-    obs = vec.reset()
+def bench_env_side(maze: str, method: str, steps: int, seed: int) -> float:
+    """A training run's own env side (its vec env, wrappers and replay buffer, built by
+    :class:`NeuralTraining`), stepped with random actions and stored through SB3's own
+    ``_store_transition``, as SB3's collection loop does."""
+    config = NeuralConfig(world="point-maze", maze=maze, method=method, seed=seed, steps=steps)
+    config.eval_every = steps
+    training = NeuralTraining(config)
+    model, vec = training.model, training.vec_env
+    model._last_obs = vec.reset()
     actions = np.random.default_rng(seed).uniform(-1, 1, size=(steps, 1, 2)).astype(np.float32)
     start = time.perf_counter()
     for a in actions:
-        next_obs, reward, done, infos = vec.step(a)
-        buffer.add(obs, next_obs, a, reward, done, infos)
-        obs = next_obs
+        new_obs, rewards, dones, infos = vec.step(a)
+        model._store_transition(model.replay_buffer, a, new_obs, rewards, dones, infos)
     return steps / (time.perf_counter() - start)
 
 
@@ -98,8 +83,8 @@ def run(out: Path, maze: str = "u_maze", seed: int = 0) -> dict:
     rates = {
         "raw_gymnasium_robotics": max(bench_env(raw_point_maze(maze), steps, seed) for _ in "123"),
         "ihrl_point_maze": max(bench_env(PointMaze(maze), steps, seed) for _ in "123"),
-        "flat_env_side": max(bench_env_side(maze, False, steps, seed) for _ in "123"),
-        "hierarchy_env_side": max(bench_env_side(maze, True, steps, seed) for _ in "123"),
+        "flat_env_side": max(bench_env_side(maze, "flat_her", steps, seed) for _ in "123"),
+        "hierarchy_env_side": max(bench_env_side(maze, "ihrl", steps, seed) for _ in "123"),
     }
     updates = {
         f"sac_{'x'.join(map(str, arch))}_batch{bs}": bench_sac_updates(arch, bs, 300, seed)
