@@ -28,6 +28,15 @@ from agents.episode import Episode, Segment
 from agents.neural import Hierarchy, master_input
 
 
+class StepInfo(dict):
+    """A step's ``info`` whose deep copy is a shallow one. SB3's DummyVecEnv deep-copies every
+    info; the arrays this wrapper puts there (the snippet, the achieved goal) are fresh each
+    step and never written afterwards, so copying them costs time and changes nothing."""
+
+    def __deepcopy__(self, memo: dict) -> StepInfo:
+        return StepInfo(self)
+
+
 class CodeConditionedEnv(gym.Wrapper):
     """The worker's view of a multi-goal world: its observation plus the master's code.
 
@@ -112,6 +121,7 @@ class CodeConditionedEnv(gym.Wrapper):
         h, p = self.hierarchy, self.hierarchy.params
         self._window = snippet = self._next_window(action)  # never mutated afterwards
         obs, env_reward, terminated, truncated, info = self.env.step(action)
+        info = StepInfo(info)
         planner = -1.0 if self._code != self._prev_code else 0.0
         reward = float(env_reward) + p.lam * planner
         info.update(

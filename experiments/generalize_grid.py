@@ -73,9 +73,9 @@ def training_value_table(training: GridTraining) -> tuple[np.ndarray, np.ndarray
 def fit_training_uvfa(training: GridTraining, unseen: np.ndarray):
     spec, gamma = training.spec, training.config.gamma
     values, observed = training_value_table(training)
-    coords = np.array(spec.free_cells, dtype=float) / max(spec.shape)
+    cells = np.array(spec.free_cells, dtype=float)
     model = fit_uvfa(
-        steps_to_go(values, gamma), observed, training.train_goal_ids, coords, training.config.seed
+        steps_to_go(values, gamma), observed, training.train_goal_ids, cells, training.config.seed
     )
     predicted = model.predict(unseen)  # (S, U) steps to go
     true = spec.distances[:, unseen].astype(float)

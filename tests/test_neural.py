@@ -254,3 +254,16 @@ def test_master_segment_return_holds_the_posterior_term_the_worker_is_paid():
     discount = 0.9 ** np.arange(steps)
     assert ret == pytest.approx(float(discount @ np.asarray(env_rewards) + 0.5 * discount @ bonus))
     assert (bonus != 0).any()
+
+
+def test_step_info_deep_copy_shares_the_never_written_arrays():
+    """SB3's DummyVecEnv deep-copies every info; ours copies the dict, not its arrays."""
+    import copy
+
+    world, h = arena_hierarchy(codes=2)
+    env = CodeConditionedEnv(world, h)
+    env.reset(seed=0)
+    *_, info = env.step(env.action_space.sample())
+    clone = copy.deepcopy([info])[0]
+    assert clone is not info and clone == info
+    assert clone["snippet"] is info["snippet"]

@@ -27,8 +27,8 @@ def test_uvfa_predicts_unseen_goals_on_the_open_room():
     train = np.array([spec.index(g) for g in [(1, 1), (1, 9), (9, 1), (9, 9), (5, 1), (1, 5)]])
     distances = spec.distances[:, train].astype(float)
     mask = distances > 0
-    coords = np.array(spec.free_cells, float) / max(spec.shape)
-    model = fit_uvfa(distances, mask, train, coords)
+    cells = np.array(spec.free_cells, float)
+    model = fit_uvfa(distances, mask, train, cells)
     unseen = np.array([spec.index(g) for g in [(3, 3), (7, 6), (2, 8)]])
     predicted = model.predict(unseen)
     true = spec.distances[:, unseen]
@@ -122,7 +122,7 @@ def test_uvfa_does_not_leak_held_out_values():
     train = np.array([spec.index(g) for g in spec.goals])
     distances = spec.distances[:, train].astype(float)
     mask = distances > 0
-    coords = np.array(spec.free_cells, float) / max(spec.shape)
+    coords = np.array(spec.free_cells, float)
     # the unobserved entries never reach the model
     noisy = distances.copy()
     noisy[~mask] = np.random.default_rng(0).normal(50, 10, size=(~mask).sum())
@@ -131,6 +131,30 @@ def test_uvfa_does_not_leak_held_out_values():
     # a left-out goal's own column never reaches the features it is predicted from
     perturbed = distances.copy()
     perturbed[:, 0] += np.random.default_rng(1).normal(0, 5, size=len(perturbed))
-    phi_a, _ = leave_one_goal_out(distances, mask, train, coords, 3, 0)
-    phi_b, _ = leave_one_goal_out(perturbed, mask, train, coords, 3, 0)
+    phi_a, completed_a, _ = leave_one_goal_out(distances, mask, 3, 0)
+    phi_b, completed_b, _ = leave_one_goal_out(perturbed, mask, 3, 0)
     np.testing.assert_array_equal(phi_a, phi_b)
+    np.testing.assert_array_equal(completed_a, completed_b)
+
+
+def test_landmark_bound_is_exact_behind_a_landmark_and_follows_the_walls():
+    """On four rooms with exact distances the triangle bound never overestimates, is exact on
+    cells whose shortest path to the goal passes a landmark, and a greedy agent on the seeded
+    values reaches goals in other rooms."""
+    from uvfa.factorization import landmark_bound
+
+    spec = load_maze("four_rooms")
+    cells = [(1, 1), (1, 11), (11, 1), (11, 11), (3, 9), (9, 3)]
+    train = np.array([spec.index(g) for g in cells])
+    table = spec.distances[:, train].astype(float)
+    unseen = np.array([spec.index(g) for g in [(2, 10), (10, 2), (10, 10)]])
+    bound = landmark_bound(table, unseen, np.array(spec.free_cells, float))
+    true = spec.distances[:, unseen]
+    assert (bound <= true + 1e-9).all()
+    for j, goal in enumerate(unseen):
+        q = seeded_q(bound[:, j], goal, spec.transitions, 0.95)
+        s, steps = spec.index(spec.starts[0]), 0
+        while s != goal and steps < 60:
+            s = spec.transitions[s, int(np.argmax(q[s]))]
+            steps += 1
+        assert s == goal

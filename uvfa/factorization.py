@@ -8,6 +8,13 @@
    coordinates and the goal side uses the goal cell's *own* state embedding, so it carries
    structure for goals never trained on (one-hot goals could not). The feature set and ridge
    strength are chosen by leave-one-training-goal-out error.
+   A second candidate needs no map at all: a goal is a state, so the completed table holds
+   the steps from the goal cell to every training goal, and the triangle inequality bounds
+   d(s, g) >= max_k |d(s, g_k) - d(g, g_k)| (the ALT heuristic of A* search, the training
+   goals as landmarks), and by the grid distance |dr| + |dc| (zero only at the goal, so
+   cells the landmarks cannot tell from the goal are no resting place). It follows the walls
+   wherever the landmarks do; the leave-one-goal-out error decides between it and the
+   bilinear map.
 4. Predict d(s, g') for an unseen goal; seed Q(s, a) through the observed transitions.
 """
 
@@ -66,6 +73,8 @@ class UVFAModel:
 
     state_features: np.ndarray  # (S, p): [phi(s), coordinates]
     weights: np.ndarray  # (p, p)
+    completed: np.ndarray  # (S, G_train): the completed steps-to-go table
+    cells: np.ndarray  # (S, 2): each state's (row, col)
     rank: int
     feature_set: str
     ridge: float
@@ -74,7 +83,17 @@ class UVFAModel:
     loo_goal_mae: float  # leave-one-training-goal-out prediction error
 
     def predict(self, goal_ids: np.ndarray) -> np.ndarray:
+        if self.feature_set == "landmarks":
+            return landmark_bound(self.completed, goal_ids, self.cells)
         return self.state_features @ self.weights @ self.state_features[goal_ids].T
+
+
+def landmark_bound(completed: np.ndarray, goal_ids: np.ndarray, cells: np.ndarray) -> np.ndarray:
+    """(S, len(goal_ids)): the larger of two lower bounds on d(s, g): max over landmarks k of
+    |d(s, g_k) - d(g, g_k)|, and the grid distance between the cells."""
+    alt = np.abs(completed[:, None, :] - completed[goal_ids][None, :, :]).max(axis=-1)
+    grid = np.abs(cells[:, None, :] - cells[goal_ids][None, :, :]).sum(axis=-1)
+    return np.maximum(alt, grid)
 
 
 def _features(phi: np.ndarray, coords: np.ndarray, feature_set: str) -> np.ndarray:
@@ -101,51 +120,78 @@ FEATURE_SETS = ("embedding", "coordinates", "embedding+coordinates")
 RIDGES = (1e-3, 1e-1, 1e1)
 
 
-def state_embedding(distances: np.ndarray, mask: np.ndarray, rank: int) -> np.ndarray:
-    """phi(s): the completed table's state factors, scaled by each factor's goal weight. Every
-    cell gets one, so an unseen goal cell has features that know the walls."""
-    u, v = masked_als(distances, mask, rank)
-    return u * np.linalg.norm(v, axis=0)
-
-
 def leave_one_goal_out(
-    distances, mask, goal_ids, coords, rank: int, j: int
-) -> tuple[np.ndarray, np.ndarray]:
-    """Features refitted without training goal j's column, so nothing of j's values reaches
-    the features or the map it is predicted with; returns (features, kept columns)."""
-    keep = np.arange(len(goal_ids)) != j
-    phi = state_embedding(distances[:, keep], mask[:, keep], min(rank, int(keep.sum())))
-    return phi, keep
+    distances: np.ndarray, mask: np.ndarray, rank: int, j: int
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Features and completed table refitted without training goal j's column, so nothing of
+    j's values reaches what it is predicted with; returns (features, completed, kept)."""
+    keep = np.arange(distances.shape[1]) != j
+    u, v = masked_als(distances[:, keep], mask[:, keep], min(rank, int(keep.sum())))
+    return u * np.linalg.norm(v, axis=0), completed(distances[:, keep], mask[:, keep], u, v), keep
+
+
+def completed(distances: np.ndarray, mask: np.ndarray, u: np.ndarray, v: np.ndarray):
+    """The table as observed, its unobserved entries from the factorisation."""
+    return np.where(mask, distances, u @ v.T)
 
 
 def fit_uvfa(
-    distances: np.ndarray, mask: np.ndarray, goal_ids: np.ndarray, coords: np.ndarray, seed=0
+    distances: np.ndarray,
+    mask: np.ndarray,
+    goal_ids: np.ndarray,
+    cells: np.ndarray,
+    seed: int = 0,
 ) -> UVFAModel:
-    """``distances``: (S, G_train) steps-to-go, observed where ``mask``. Feature set and ridge
-    are chosen by leave-one-training-goal-out error, each fold with its own factorisation."""
+    """``distances``: (S, G_train) steps-to-go, observed where ``mask``; ``cells`` each
+    state's (row, col). Feature set and ridge are chosen by leave-one-training-goal-out error,
+    each fold with its own factorisation."""
+    cells = np.asarray(cells, dtype=float)
+    coords = cells / max(cells.max(), 1.0)
     max_rank = min(len(goal_ids), 8)
     rank, rank_errors = choose_rank(distances, mask, max_rank, seed)
     u, v = masked_als(distances, mask, rank)
     reconstruction = float(np.abs((u @ v.T - distances)[mask]).mean())
-    folds = [
-        leave_one_goal_out(distances, mask, goal_ids, coords, rank, j) for j in range(len(goal_ids))
-    ]
-    best = None
-    for feature_set in FEATURE_SETS:
-        for ridge in RIDGES:
-            errs = []
-            for j, (phi, keep) in enumerate(folds):
-                h = _features(phi, coords, feature_set)
-                w = _fit_bilinear(h, goal_ids[keep], distances[:, keep], mask[:, keep], ridge)
-                pred = h @ w @ h[goal_ids[j]]
-                errs.append(np.abs(pred - distances[:, j])[mask[:, j]].mean())
-            score = float(np.mean(errs))
-            if best is None or score < best[0]:
-                best = (score, feature_set, ridge)
-    score, feature_set, ridge = best
-    h = _features(state_embedding(distances, mask, rank), coords, feature_set)
+    folds = [leave_one_goal_out(distances, mask, rank, j) for j in range(len(goal_ids))]
+
+    def loo_error(predict) -> float:
+        errs = [
+            np.abs(predict(j, *fold) - distances[:, j])[mask[:, j]].mean()
+            for j, fold in enumerate(folds)
+        ]
+        return float(np.mean(errs))
+
+    def bilinear(feature_set, ridge):
+        def predict(j, phi, _completed, keep):
+            h = _features(phi, coords, feature_set)
+            w = _fit_bilinear(h, goal_ids[keep], distances[:, keep], mask[:, keep], ridge)
+            return h @ w @ h[goal_ids[j]]
+
+        return predict
+
+    def landmarks(j, _phi, completed, _keep):
+        return landmark_bound(completed, goal_ids[j : j + 1], cells)[:, 0]
+
+    candidates = {(f, r): bilinear(f, r) for f in FEATURE_SETS for r in RIDGES}
+    if len(goal_ids) > 1:
+        candidates["landmarks", 0.0] = landmarks
+    scores = {key: loo_error(predict) for key, predict in candidates.items()}
+    (feature_set, ridge), score = min(scores.items(), key=lambda item: item[1])
+    h = _features(
+        u * np.linalg.norm(v, axis=0), coords, feature_set.replace("landmarks", "embedding")
+    )
     weights = _fit_bilinear(h, goal_ids, distances, mask, ridge)
-    return UVFAModel(h, weights, rank, feature_set, ridge, rank_errors, reconstruction, score)
+    return UVFAModel(
+        h,
+        weights,
+        completed(distances, mask, u, v),
+        cells,
+        rank,
+        feature_set,
+        ridge,
+        rank_errors,
+        reconstruction,
+        score,
+    )
 
 
 def seeded_q(
