@@ -98,7 +98,7 @@ def aggregates(rows: list[dict]) -> dict:
 
 
 def markdown(stats: dict, seeds: int) -> str:
-    head = f"median · IQM [95 % bootstrap CI] over {seeds} seeds"
+    head = f"median · IQM [95 % bootstrap CI] (min–max) over {seeds} seeds"
     lines = [
         f"### Training ({head})",
         "",

@@ -62,7 +62,7 @@ def neural_trial(job: dict, report=None) -> dict:
 
 def markdown(name: str, rows: list[dict], adapt_steps: int) -> str:
     lines = [
-        f"### {name} (median · IQM [95 % bootstrap CI] over seeds; held-out after "
+        f"### {name} (median · IQM [95 % bootstrap CI] (min–max) over seeds; held-out after "
         f"{adapt_steps} steps)",
         "",
         "| method | seeds | " + " | ".join(METRICS) + " |",
