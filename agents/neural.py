@@ -180,6 +180,8 @@ class Hierarchy:
         """(n, G) codes the master assigns to each of ``goals`` (G, D) from each of
         ``observations`` (n, d) at an episode's start: balanced over the G goals (sinkhorn)."""
         n, g = len(observations), len(goals)
+        if n == 0:
+            return np.zeros((0, g), dtype=np.int64)
         held = np.zeros((n * g, self.params.codes + 1), dtype=np.float32)
         held[:, -1] = 1.0  # at an episode's start no code is being followed
         x = np.concatenate([np.repeat(observations, g, 0), np.tile(goals, (n, 1)), held], axis=1)

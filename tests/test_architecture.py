@@ -18,6 +18,7 @@ LAYERS = [
         "experiments.rundir",
         "experiments.episodes",
         "experiments.evaluate_neural",
+        "experiments.inflight",
     ],
     ["experiments.engine"],
     ["experiments.train_grid", "experiments.train_neural"],

@@ -58,7 +58,7 @@ def test_every_config_option_is_described_with_its_choices():
         text=True,
         check=True,
     )
-    assert "--algo {auto,dqn,sac,ddpg}" in proc.stdout
+    assert "--algo {auto,dqn,sac,ddpg,tqc}" in proc.stdout
     assert "--posterior-arch {mlp,conv,gru}" in proc.stdout
-    assert "SB3 worker; auto: dqn for discrete actions" in proc.stdout
+    assert "TQC" in proc.stdout and "sac otherwise" in proc.stdout
     assert "(default: None)" not in proc.stdout
