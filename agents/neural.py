@@ -105,6 +105,20 @@ def balanced_assignment(values: np.ndarray, temperature: float, iterations: int 
     return p * n
 
 
+def equipartition_codes(values: np.ndarray) -> np.ndarray:
+    """(B, K) master values -> (B,) codes maximising the total value with each code given to
+    at most ceil(B / K) rows: the hard counterpart of :func:`balanced_assignment`, solved
+    exactly as a linear assignment over K * ceil(B / K) code slots."""
+    from scipy.optimize import linear_sum_assignment
+
+    n, k = values.shape
+    slots = np.repeat(values, -(-n // k), axis=1)  # column j * cap + i is a slot of code j
+    rows, cols = linear_sum_assignment(slots, maximize=True)
+    codes = np.empty(n, dtype=np.int64)
+    codes[rows] = cols // -(-n // k)
+    return codes
+
+
 def master_input(obs: dict, held: int, n_codes: int) -> np.ndarray:
     """The master sees the world's state, the goal and the code being followed (one-hot of
     K + 1: the last means none, at an episode's start), so the planner's switch penalty is a
@@ -149,10 +163,11 @@ class Hierarchy:
         return torch.as_tensor(x, dtype=dtype, device=self.device)
 
     def choose_code(self, x: np.ndarray, explore: bool, rng: np.random.Generator) -> int:
-        """The code for master input ``x``. Sinkhorn: the balanced assignment of ``x`` among
-        the recent training decisions, sampled when exploring, its most likely code when
-        greedy, so the master cannot send every goal to one code even where its values do
-        not tell codes apart (a goal-seeing worker). Epsilon: the greedy code. Exploring, a
+        """The code for master input ``x``. Sinkhorn: exploring, a code sampled from the
+        balanced assignment of ``x`` among the recent training decisions; greedy, its code in
+        the best assignment of those decisions and ``x`` that gives no code more than its
+        share, so the master cannot send two goals to one code even where its values do not
+        tell codes apart (a goal-seeing worker). Epsilon: the greedy code. Exploring, a
         uniform code with prob. ``master_eps`` first. ``rng`` is the env's own seeded RNG, so
         an episode replays exactly from its reset seed."""
         p = self.params
@@ -162,11 +177,10 @@ class Hierarchy:
                 return int(rng.integers(p.codes))
         if p.master_assign == "epsilon" or not self.decisions:
             return int(self.values(x[None])[0].argmax())
-        context = list(self.decisions) if explore else [*self.decisions, x]
-        probs = balanced_assignment(self.values(np.stack(context)), p.assign_temperature)[-1]
-        if explore:
-            return int(rng.choice(p.codes, p=probs / probs.sum()))
-        return int(probs.argmax())
+        if not explore:
+            return int(equipartition_codes(self.values(np.stack([*self.decisions, x])))[-1])
+        probs = balanced_assignment(self.values(np.stack(self.decisions)), p.assign_temperature)
+        return int(rng.choice(p.codes, p=probs[-1] / probs[-1].sum()))
 
     def assign_codes(self, x: np.ndarray) -> np.ndarray:
         """Codes for a batch of master inputs (hindsight relabelling): the balanced

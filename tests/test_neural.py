@@ -267,3 +267,36 @@ def test_step_info_deep_copy_shares_the_never_written_arrays():
     clone = copy.deepcopy([info])[0]
     assert clone is not info and clone == info
     assert clone["snippet"] is info["snippet"]
+
+
+def test_equipartition_gives_each_code_its_share_at_the_best_total_value():
+    from agents.neural import equipartition_codes
+
+    values = np.array([[5.0, 4.0], [5.0, 1.0], [5.0, 0.0], [5.0, 4.5]])  # all prefer code 0
+    codes = equipartition_codes(values)
+    assert np.bincount(codes, minlength=2).tolist() == [2, 2]
+    assert codes.tolist() == [1, 0, 0, 1]
+    total = values[np.arange(4), codes].sum()
+    assert total == 5 + 5 + 4.0 + 4.5  # the two that lose least by moving take code 1
+
+
+def test_greedy_sinkhorn_master_sends_distinct_goals_to_distinct_codes():
+    """Four goals, a master whose values prefer code 0 for all of them: after training
+    decisions, the greedy codes of the four goals are four different codes."""
+    world = PointArena()
+    goals = world.goals[::2]
+    for seed in range(4):
+        h = Hierarchy(world, NeuralParams(codes=4), seed=seed)
+        h.master_eps = 0.0
+        with torch.no_grad():
+            h.master.net[-1].weight.mul_(0.01)
+            h.master.net[-1].bias.copy_(torch.tensor([1.0, 0.0, 0.0, 0.0]))
+        env = CodeConditionedEnv(world, h)
+        for i in range(64):
+            env.reset(seed=i, options={"goal": goals[i % 4]})
+        greedy = CodeConditionedEnv(world, h, explore=False)
+        codes = set()
+        for goal in goals:
+            greedy.reset(seed=0, options={"goal": goal})
+            codes.add(greedy._code)
+        assert codes == {0, 1, 2, 3}
