@@ -14,6 +14,7 @@ from typing import Any, Literal
 
 CodeMode = Literal["fixed", "reselect"]
 MasterAssign = Literal["sinkhorn", "epsilon"]
+TabularAssign = Literal["equipartition", "greedy"]
 PosteriorArch = Literal["mlp", "conv", "gru"]
 
 
@@ -69,6 +70,12 @@ class TabularParams(CoreParams):
     )
     worker_init: float = param(
         1.0, "initial worker values; optimistic so a fresh code explores systematically"
+    )
+    master_assign: TabularAssign = param(
+        "equipartition",
+        "equipartition: the master's codes for the training goals at a decision are the best "
+        "assignment giving no code more than its share (its values decide which); greedy: "
+        "each goal's own best code (goals can collapse onto one code)",
     )
 
 

@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from agents.assignment import equipartition_codes
 from agents.episode import TERMS, Episode, Segment
 from agents.params import TabularParams
 from agents.posterior import PosteriorTrainer, SnippetPosterior
@@ -220,6 +221,10 @@ class HierarchyRunner:
         self.record = record
         self.starts = starts
         self.window = params.window
+        pools = [np.unique(self.goal_pool)] * (1 + int(self.copy.max()))
+        if copy_of_env is not None and len(self.goal_pool) == n:  # a copy: its envs' goals
+            pools = [np.unique(self.goal_pool[self.copy == cp]) for cp in range(len(pools))]
+        self._copy_goals = pools
         self._segments: list[tuple[np.ndarray, ...]] = []
         self._vector_steps = 0
         self.episodes: list[Episode] = []
@@ -322,11 +327,33 @@ class HierarchyRunner:
         if boundary.any():
             idx = np.flatnonzero(boundary)
             held = np.where(first[idx], p.codes, self.codes[idx])
-            q = self.agent.master_values(self.copy[idx], states[idx], self.env.goals[idx], held)
-            self.codes[idx] = epsilon_greedy(q, eps_master, self.rng)
+            if p.master_assign == "equipartition":
+                self.codes[idx] = self._equipartition(idx, states[idx], held, eps_master)
+            else:
+                goals = self.env.goals[idx]
+                q = self.agent.master_values(self.copy[idx], states[idx], goals, held)
+                self.codes[idx] = epsilon_greedy(q, eps_master, self.rng)
             seg = self.seg
             seg.start[idx], seg.code[idx], seg.held[idx] = states[idx], self.codes[idx], held
             seg.ret[idx], seg.steps[idx] = 0.0, 0
+
+    def _equipartition(self, idx, states, held, eps_master: float) -> np.ndarray:
+        """Codes for the decisions ``idx``: per (copy, state, followed code), the best
+        assignment of the copy's goals to codes with no code beyond its share; exact ties
+        broken at random (seeded), a uniform code with prob. ``eps_master``."""
+        codes = np.empty(len(idx), dtype=np.int64)
+        keys = np.stack([self.copy[idx], states, held], axis=1)
+        groups, which = np.unique(keys, axis=0, return_inverse=True)
+        for i, (cp, s, h) in enumerate(groups):
+            goals = self._copy_goals[cp]
+            n = len(goals)
+            q = self.agent.master_values(np.full(n, cp), np.full(n, s), goals, np.full(n, h))
+            q = q + 1e-9 * self.rng.random(q.shape)  # random among exact ties
+            assigned = equipartition_codes(q)
+            rows = np.flatnonzero(which.ravel() == i)
+            codes[rows] = assigned[np.searchsorted(goals, self.env.goals[idx[rows]])]
+        explore = self.rng.random(len(idx)) < eps_master
+        return np.where(explore, self.rng.integers(self.params.codes, size=len(idx)), codes)
 
     def _reward_terms(self, r_env, previous, codes, first) -> RewardTerms:
         p = self.params

@@ -8,7 +8,8 @@ import torch
 from gymnasium.utils.env_checker import check_env
 from stable_baselines3.common.vec_env import DummyVecEnv
 
-from agents.neural import FeaturePosterior, Hierarchy, NeuralParams, balanced_assignment
+from agents.assignment import balanced_assignment
+from agents.neural import FeaturePosterior, Hierarchy, NeuralParams
 from agents.rewards import posterior_reward
 from agents.sb3 import CodeConditionedEnv, IntrinsicReplayBuffer
 from envs.grid import GridMaze
@@ -270,7 +271,7 @@ def test_step_info_deep_copy_shares_the_never_written_arrays():
 
 
 def test_equipartition_gives_each_code_its_share_at_the_best_total_value():
-    from agents.neural import equipartition_codes
+    from agents.assignment import equipartition_codes
 
     values = np.array([[5.0, 4.0], [5.0, 1.0], [5.0, 0.0], [5.0, 4.5]])  # all prefer code 0
     codes = equipartition_codes(values)

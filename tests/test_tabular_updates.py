@@ -97,3 +97,21 @@ def test_untried_switches_are_optimistic_minus_the_known_penalty():
     assert np.allclose(np.diag(held[:3]), 1.0)  # keeping the code
     assert np.allclose(held[:3][~np.eye(3, dtype=bool)], 0.95)  # switching costs lambda
     assert np.allclose(held[3], 1.0)  # an episode's first choice switches nothing
+
+
+@pytest.mark.parametrize("assign", ["greedy", "equipartition"])
+def test_equipartition_master_gives_distinct_goals_distinct_codes(assign):
+    """Values that prefer code 0 for every goal: the greedy master sends all four goals to
+    code 0, the equipartition master one goal per code (code 0 to one of them)."""
+    spec = MazeSpec.from_text("#######\n#G...G#\n#..S..#\n#G...G#\n#######")
+    goals = np.array([spec.index(g) for g in spec.goals])
+    agent = TabularHierarchy(spec.n_states, spec.n_states, 4, 4)
+    agent.master_q[..., 0] = 2.0
+    env = BatchedGridMaze(spec, 64, max_episode_steps=5)
+    params = TabularParams(codes=4, master_assign=assign)
+    runner = HierarchyRunner(agent, env, params, None, np.random.default_rng(0), goals)
+    runner.step(0.0, 0.0, learn_worker=False)  # the first step decides every env's code
+    by_goal = {int(g): set(runner.codes[env.goals == g].tolist()) for g in goals}
+    assert all(len(codes) == 1 for codes in by_goal.values())
+    used = {c for codes in by_goal.values() for c in codes}
+    assert used == ({0} if assign == "greedy" else {0, 1, 2, 3})
