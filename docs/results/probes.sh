@@ -1,5 +1,6 @@
 #!/usr/bin/env bash
-# Single-setting probes quoted in the README, 3 seeds each (nine rooms: 1), written to
+# Single-setting probes quoted in the README, 3 seeds each (the built-in large mazes with
+# the defaults: 5), written to
 # docs/results/probes.json. Run from the repository root with the venv active:
 #   bash docs/results/probes.sh
 set -euo pipefail
@@ -13,7 +14,8 @@ probe() {  # name, then `ihrl train grid` arguments
 probe open_8goals_reselect 3 --config open_8goals --code-mode reselect
 probe four_rooms_4goals_window4 3 --config four_rooms_4goals --window 4
 probe four_rooms_8goals_window4 3 --config four_rooms_8goals --window 4
-probe nine_rooms_defaults 1 --maze nine_rooms --codes 8
+probe nine_rooms_defaults 5 --maze nine_rooms --codes 8
+probe sixteen_rooms_defaults 5 --maze sixteen_rooms --codes 8
 python - "$out" <<'PY'
 import json, sys
 from pathlib import Path
@@ -26,6 +28,7 @@ for probe in sorted(Path(sys.argv[1]).iterdir()):
     runs = [json.loads((d / "metrics.json").read_text()) for d in sorted(probe.iterdir())]
     out[probe.name] = {
         "runs": [{k: r[k] for k in keys} for r in runs],
+        "train_win_rate": aggregate([r["train_win_rate"] for r in runs]),
         "mi_over_log_k": aggregate(
             [r["mutual_information_nats"] / r["mutual_information_max_nats"] for r in runs]
         ),
