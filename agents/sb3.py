@@ -200,6 +200,7 @@ class IntrinsicReplayBuffer(DictReplayBuffer):
         self.targets = np.zeros((0, goal_dim))
         self.target_success: Callable | None = None
         self.relabel_ratio = relabel_ratio
+        self._env_ids = np.arange(self.n_envs, dtype=np.float32)
         self.hierarchy: Hierarchy | None = None
         self.compute_reward: Callable | None = None  # the world's, step cost included
 
@@ -233,11 +234,12 @@ class IntrinsicReplayBuffer(DictReplayBuffer):
             self.snippets[pos, e] = info["snippet"]
             self.codes[pos, e] = info["code"]
             self.env_rewards[pos, e] = info["env_reward"]
-            self.next_achieved[pos, e] = np.ravel(info["achieved_goal"])
-        self.planner_rewards[pos] = np.asarray(reward) - self.env_rewards[pos]
+            self.next_achieved[pos, e] = info["achieved_goal"].reshape(-1)
+        self.planner_rewards[pos] = reward - self.env_rewards[pos]
         self.ep_start[pos] = self._current_ep_start
-        ids = (pos * self.n_envs + np.arange(self.n_envs)).astype(np.float32)
-        super().add(obs, next_obs, action, ids, done, infos)
+        super().add(obs, next_obs, action, pos * self.n_envs + self._env_ids, done, infos)
+        if not done.any():
+            return
         for e in np.flatnonzero(done):
             start = self._current_ep_start[e]
             length = (self.pos - start) % self.buffer_size or self.buffer_size
