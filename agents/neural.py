@@ -132,10 +132,12 @@ class Hierarchy:
 
     def choose_code(self, x: np.ndarray, explore: bool, rng: np.random.Generator) -> int:
         """The code for master input ``x``. Sinkhorn: exploring, a code sampled from the
-        balanced assignment of ``x`` among the recent training decisions; greedy, its code in
-        the best assignment of those decisions and ``x`` that gives no code more than its
-        share, so the master cannot send two goals to one code even where its values do not
-        tell codes apart (a goal-seeing worker). Epsilon: the greedy code. Exploring, a
+        balanced assignment of ``x`` among the recent training decisions; greedy, the code
+        most of its nearest recent decisions get in the best assignment of those decisions
+        that gives no code more than its share, so the master cannot send two goals to one
+        code even where its values do not tell codes apart (a goal-seeing worker), and rows
+        of one goal that the exact shares split still vote for one code (an unseen goal
+        inherits the code of the decisions nearest to it). Epsilon: the greedy code. Exploring, a
         uniform code with prob. ``master_eps`` first. ``rng`` is the env's own seeded RNG, so
         an episode replays exactly from its reset seed."""
         p = self.params
@@ -146,7 +148,12 @@ class Hierarchy:
         if p.master_assign == "epsilon" or not self.decisions:
             return int(self.values(x[None])[0].argmax())
         if not explore:
-            return int(equipartition_codes(self.values(np.stack([*self.decisions, x])))[-1])
+            context = np.stack(self.decisions)
+            codes = equipartition_codes(self.values(context))
+            distance = ((context - x) ** 2).sum(axis=1)
+            k = max(1, len(context) // 8)
+            nearest = distance <= np.partition(distance, k - 1)[k - 1]  # ties included
+            return int(np.bincount(codes[nearest], minlength=p.codes).argmax())
         probs = balanced_assignment(self.values(np.stack(self.decisions)), p.assign_temperature)
         return int(rng.choice(p.codes, p=probs[-1] / probs[-1].sum()))
 

@@ -8,7 +8,7 @@ import torch
 from gymnasium.utils.env_checker import check_env
 from stable_baselines3.common.vec_env import DummyVecEnv
 
-from agents.assignment import balanced_assignment
+from agents.assignment import balanced_assignment, equipartition_codes
 from agents.neural import FeaturePosterior, Hierarchy, NeuralParams
 from agents.rewards import posterior_reward
 from agents.sb3 import CodeConditionedEnv, IntrinsicReplayBuffer
@@ -301,3 +301,27 @@ def test_greedy_sinkhorn_master_sends_distinct_goals_to_distinct_codes():
             greedy.reset(seed=0, options={"goal": goal})
             codes.add(greedy._code)
         assert codes == {0, 1, 2, 3}
+
+
+def test_greedy_code_is_the_vote_of_a_goals_rows_when_exact_shares_split_them():
+    """Identical decision inputs per goal (a grid start), one goal over-represented among
+    the recent decisions: the exact shares must move some of its rows to another code, yet
+    the greedy code of each goal is the one most of its rows got, four goals four codes."""
+    world = PointArena()
+    goals = world.goals[::2]
+    h = Hierarchy(world, NeuralParams(codes=4), seed=0)
+    with torch.no_grad():
+        h.master.net[-1].weight.mul_(0.01)
+        h.master.net[-1].bias.copy_(torch.tensor([1.0, 0.0, 0.0, 0.0]))
+    env = CodeConditionedEnv(world, h, explore=False)
+    rows = {}
+    for i, goal in enumerate(goals):
+        env.reset(seed=0, options={"goal": goal})
+        rows[i] = env._seg.start
+    counts = [22, 14, 14, 14]  # goal 0 holds more than a code's share of 64
+    h.decisions.extend(rows[i] for i, n in enumerate(counts) for _ in range(n))
+    codes = equipartition_codes(h.values(np.stack(h.decisions)))
+    assert len(set(codes[:22].tolist())) > 1, "the shares split goal 0's rows"
+    greedy = [h.choose_code(rows[i], explore=False, rng=np.random.default_rng(0)) for i in rows]
+    assert sorted(greedy) == [0, 1, 2, 3]
+    assert greedy[0] == np.bincount(codes[:22]).argmax()
