@@ -75,7 +75,12 @@ def fit_training_uvfa(training: GridTraining, unseen: np.ndarray):
     values, observed = training_value_table(training)
     cells = np.array(spec.free_cells, dtype=float)
     model = fit_uvfa(
-        steps_to_go(values, gamma), observed, training.train_goal_ids, cells, training.config.seed
+        steps_to_go(values, gamma),
+        observed,
+        training.train_goal_ids,
+        cells,
+        training.config.seed,
+        transitions=training.agent.seen_next,
     )
     predicted = model.predict(unseen)  # (S, U) steps to go
     true = spec.distances[:, unseen].astype(float)

@@ -141,10 +141,13 @@ def fit_uvfa(
     goal_ids: np.ndarray,
     cells: np.ndarray,
     seed: int = 0,
+    transitions: np.ndarray | None = None,
 ) -> UVFAModel:
     """``distances``: (S, G_train) steps-to-go, observed where ``mask``; ``cells`` each
-    state's (row, col). Feature set and ridge are chosen by leave-one-training-goal-out error,
-    each fold with its own factorisation."""
+    state's (row, col). The prediction is chosen by leave-one-training-goal-out, each fold with
+    its own factorisation: with ``transitions`` (S, A) first by how often a greedy walk on the
+    seeded values reaches the left-out goal from the states that reached it (what zero-shot
+    success needs), then by the error in steps."""
     cells = np.asarray(cells, dtype=float)
     coords = cells / max(cells.max(), 1.0)
     max_rank = min(len(goal_ids), 8)
@@ -153,12 +156,14 @@ def fit_uvfa(
     reconstruction = float(np.abs((u @ v.T - distances)[mask]).mean())
     folds = [leave_one_goal_out(distances, mask, rank, j) for j in range(len(goal_ids))]
 
-    def loo_error(predict) -> float:
-        errs = [
-            np.abs(predict(j, *fold) - distances[:, j])[mask[:, j]].mean()
-            for j, fold in enumerate(folds)
-        ]
-        return float(np.mean(errs))
+    def loo_error(predict) -> tuple[float, float]:
+        errs, reached = [], []
+        for j, fold in enumerate(folds):
+            pred = predict(j, *fold)
+            errs.append(np.abs(pred - distances[:, j])[mask[:, j]].mean())
+            if transitions is not None:
+                reached.append(greedy_reach(pred, goal_ids[j], transitions)[mask[:, j]].mean())
+        return -float(np.mean(reached)) if reached else 0.0, float(np.mean(errs))
 
     def bilinear(feature_set, ridge):
         def predict(j, phi, _completed, keep):
@@ -175,7 +180,7 @@ def fit_uvfa(
     if len(goal_ids) > 1:
         candidates["landmarks", 0.0] = landmarks
     scores = {key: loo_error(predict) for key, predict in candidates.items()}
-    (feature_set, ridge), score = min(scores.items(), key=lambda item: item[1])
+    (feature_set, ridge), (_, score) = min(scores.items(), key=lambda item: item[1])
     h = _features(
         u * np.linalg.norm(v, axis=0), coords, feature_set.replace("landmarks", "embedding")
     )
@@ -192,6 +197,17 @@ def fit_uvfa(
         reconstruction,
         score,
     )
+
+
+def greedy_reach(predicted_steps: np.ndarray, goal_id: int, transitions: np.ndarray):
+    """(S,) whether a greedy walk on the values seeded from ``predicted_steps`` reaches the
+    goal from each state within twice the number of states' steps (every walk at once)."""
+    q = seeded_q(predicted_steps, goal_id, transitions, 0.95)  # any gamma: same argmax
+    states = np.arange(len(transitions))
+    for _ in range(2 * len(transitions)):
+        nxt = transitions[states, q[states].argmax(axis=1)]
+        states = np.where((states == goal_id) | (nxt < 0), states, nxt)  # unseen move: stay
+    return states == goal_id
 
 
 def seeded_q(
