@@ -184,6 +184,7 @@ def test_physics_transfer_reports_success_before_and_after_the_change(arena_run,
     [
         ["--algo", "ddpg", "--posterior-arch", "gru", "--window", "4", "--code-mode", "reselect"],
         ["--posterior-arch", "conv", "--window", "3", "--worker-goal"],
+        ["--algo", "tqc", "--reward", "dense", "--posterior-arch", "mlp", "--device", "auto"],
     ],
 )
 def test_ddpg_worker_recurrent_posterior_and_goal_conditioned_worker_run(tmp_path, extra):
@@ -193,6 +194,20 @@ def test_ddpg_worker_recurrent_posterior_and_goal_conditioned_worker_run(tmp_pat
     config = json.loads((tmp_path / "config.json").read_text())
     assert config["posterior_arch"] == extra[extra.index("--posterior-arch") + 1]
     assert json.loads((tmp_path / "metrics.json").read_text())["env_steps"] == 600
+    if "--reward" in extra:  # dense: the training returns are minus distances, not 0 / 1
+        rows = [json.loads(r) for r in (tmp_path / "metrics.jsonl").read_text().splitlines()]
+        assert all(r["train_return_env"] < 0 for r in rows if r["train_episodes"])
+
+
+def test_device_cuda_without_a_gpu_is_a_one_line_error(tmp_path, capsys):
+    import torch
+
+    if torch.cuda.is_available():
+        pytest.skip("this machine has a GPU")
+    out = tmp_path / "run"
+    assert main(["train", "point-arena", "--device", "cuda", "--out", str(out)]) == 2
+    assert "torch sees no GPU" in capsys.readouterr().err
+    assert not out.exists()
 
 
 def test_same_seed_gives_identical_metrics(tmp_path):
