@@ -165,15 +165,19 @@ class Hierarchy:
             values = balanced_assignment(values, self.params.assign_temperature)
         return values.argmax(axis=1)
 
+    def start_inputs(self, observations: np.ndarray, goals: np.ndarray) -> np.ndarray:
+        """Batched :func:`master_input` at an episode's start (no code followed yet)."""
+        held = np.zeros((len(observations), self.params.codes + 1), dtype=np.float32)
+        held[:, -1] = 1.0
+        return np.concatenate([observations, goals, held], axis=1)
+
     def goal_codes(self, observations: np.ndarray, goals: np.ndarray) -> np.ndarray:
         """(n, G) codes the master assigns to each of ``goals`` (G, D) from each of
         ``observations`` (n, d) at an episode's start: balanced over the G goals (sinkhorn)."""
         n, g = len(observations), len(goals)
         if n == 0:
             return np.zeros((0, g), dtype=np.int64)
-        held = np.zeros((n * g, self.params.codes + 1), dtype=np.float32)
-        held[:, -1] = 1.0  # at an episode's start no code is being followed
-        x = np.concatenate([np.repeat(observations, g, 0), np.tile(goals, (n, 1)), held], axis=1)
+        x = self.start_inputs(np.repeat(observations, g, 0), np.tile(goals, (n, 1)))
         values = self.values(x).reshape(n, g, -1)
         if self.params.master_assign == "sinkhorn" and g > 1:
             values = balanced_assignment(values, self.params.assign_temperature)

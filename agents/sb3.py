@@ -156,11 +156,16 @@ class CodeConditionedEnv(gym.Wrapper):
         return done
 
 
-def code_wrapper(env: gym.Env) -> CodeConditionedEnv:
-    """The :class:`CodeConditionedEnv` inside ``env``'s wrappers (a Monitor, say)."""
-    while not isinstance(env, CodeConditionedEnv):
+def find_wrapper(env: gym.Env, cls: type):
+    """The ``cls`` wrapper inside ``env``'s wrappers (a Monitor, say)."""
+    while not isinstance(env, cls):
         env = env.env
     return env
+
+
+def code_wrapper(env: gym.Env) -> CodeConditionedEnv:
+    """The :class:`CodeConditionedEnv` inside ``env``'s wrappers."""
+    return find_wrapper(env, CodeConditionedEnv)
 
 
 class IntrinsicReplayBuffer(DictReplayBuffer):
@@ -277,9 +282,7 @@ class IntrinsicReplayBuffer(DictReplayBuffer):
         if h.params.worker_goal:  # any point reached later: HER's future strategy
             offset = np.random.randint((pos - start) % self.buffer_size, length)
             goals = self.next_achieved[(start + offset) % self.buffer_size, e].astype(np.float64)
-            held = np.zeros((len(pos), h.params.codes + 1), dtype=np.float32)
-            held[:, -1] = 1.0
-            codes = h.assign_codes(np.concatenate([first_obs, goals, held], axis=1))
+            codes = h.assign_codes(h.start_inputs(first_obs, goals))
         else:  # a training goal reached later, with the master's code for it
             target = self.reached[pos, e]
             keep = target >= 0

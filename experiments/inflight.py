@@ -21,7 +21,7 @@ import numpy as np
 import torch
 
 from agents.episode import Episode, Segment
-from agents.sb3 import CodeConditionedEnv
+from agents.sb3 import CodeConditionedEnv, find_wrapper
 
 
 def generator_states(world) -> list[dict]:
@@ -57,12 +57,6 @@ class EpisodeLog(gym.Wrapper):
         set_generator_states(self.env, state["now"])
 
 
-def wrapper_of(env: gym.Env, cls: type):
-    while not isinstance(env, cls):
-        env = env.env
-    return env
-
-
 WRAPPER_FIELDS = ("_window", "_obs", "_t", "_code", "_prev_code")
 MONITOR_FIELDS = ("rewards", "needs_reset", "total_steps")
 MODEL_FIELDS = ("_last_obs", "_last_original_obs", "_last_episode_starts")
@@ -73,11 +67,11 @@ def capture(training) -> dict:
     envs = []
     for env in training.vec_env.envs:
         entry: dict[str, Any] = {
-            "episode": wrapper_of(env, EpisodeLog).state(),
+            "episode": find_wrapper(env, EpisodeLog).state(),
             "monitor": {k: copy.copy(getattr(env, k)) for k in MONITOR_FIELDS},
         }
         if training.hierarchical:
-            w = wrapper_of(env, CodeConditionedEnv)
+            w = find_wrapper(env, CodeConditionedEnv)
             entry["wrapper"] = {k: copy.deepcopy(getattr(w, k)) for k in WRAPPER_FIELDS}
             entry["segment"] = asdict(w._seg)
             entry["open_episode"] = asdict(w._episode)
@@ -99,11 +93,11 @@ def capture(training) -> dict:
 def restore(training, state: dict) -> None:
     """Put ``state`` (from :func:`capture`) back; SB3's ``learn`` then goes on without a reset."""
     for env, entry in zip(training.vec_env.envs, state["envs"], strict=True):
-        wrapper_of(env, EpisodeLog).restore(entry["episode"])
+        find_wrapper(env, EpisodeLog).restore(entry["episode"])
         for k, v in entry["monitor"].items():
             setattr(env, k, v)
         if training.hierarchical:
-            w = wrapper_of(env, CodeConditionedEnv)
+            w = find_wrapper(env, CodeConditionedEnv)
             for k, v in entry["wrapper"].items():
                 setattr(w, k, v)
             w._seg = Segment(**entry["segment"])

@@ -32,6 +32,7 @@ from agents.sb3 import (
     IntrinsicReplayBuffer,
     buffer_state,
     code_wrapper,
+    find_wrapper,
     load_buffer_state,
     load_worker,
     model_scalars,
@@ -152,7 +153,7 @@ class NeuralTraining:
         if self.hierarchical:
             buffer = self.model.replay_buffer
             buffer.hierarchy = self.hierarchy
-            world = inflight.wrapper_of(self.vec_env.envs[0], EpisodeLog).env  # step cost incl.
+            world = find_wrapper(self.vec_env.envs[0], EpisodeLog).env  # step cost incl.
             buffer.compute_reward = world.compute_reward
             self.set_relabel_targets()
         self.eval_env = self._wrap(self._world(), explore=False)
