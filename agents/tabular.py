@@ -39,9 +39,12 @@ class TabularHierarchy:
     ) -> None:
         self.n_codes = n_codes
         self.master_q = np.full((copies, n_states, n_goals, n_codes + 1, n_codes), master_init)
-        # optimism that knows the planner's certain penalty: an untried switch promises the
-        # best return minus lambda, so keeping the followed code wins among untried choices
-        self.master_q[..., :n_codes, :] -= switch_cost * (1.0 - np.eye(n_codes))
+        # optimism only for an episode's first choice (held = none): a decision while following
+        # a code (re-select mode) starts from 0 for keeping it and from the planner's certain
+        # -lambda for a switch, so a switch must earn its place. Optimistic switches would send
+        # every goal's episodes through every other code's worker, which then learns the wrong
+        # goal (win rate 0.375-0.625 on open_8goals).
+        self.master_q[..., :n_codes, :] = -switch_cost * (1.0 - np.eye(n_codes))
         self.worker_q = np.full((copies, n_states, n_codes, n_actions), worker_init)
         self.worker_visits = np.zeros((copies, n_states, n_codes, n_actions), dtype=np.int64)
         self.seen_next = np.full((n_states, n_actions), -1, dtype=np.int64)
@@ -327,12 +330,17 @@ class HierarchyRunner:
         if boundary.any():
             idx = np.flatnonzero(boundary)
             held = np.where(first[idx], p.codes, self.codes[idx])
-            if p.master_assign == "equipartition":
-                self.codes[idx] = self._equipartition(idx, states[idx], held, eps_master)
-            else:
-                goals = self.env.goals[idx]
-                q = self.agent.master_values(self.copy[idx], states[idx], goals, held)
-                self.codes[idx] = epsilon_greedy(q, eps_master, self.rng)
+            # the equipartition balances the goals' assignment to codes at each episode's
+            # start; a re-selection is the master's own choice given the code it follows
+            balanced = first[idx] & (p.master_assign == "equipartition")
+            if balanced.any():
+                b = idx[balanced]
+                self.codes[b] = self._equipartition(b, states[b], held[balanced], eps_master)
+            if not balanced.all():
+                own = idx[~balanced]
+                goals = self.env.goals[own]
+                q = self.agent.master_values(self.copy[own], states[own], goals, held[~balanced])
+                self.codes[own] = epsilon_greedy(q, eps_master, self.rng)
             seg = self.seg
             seg.start[idx], seg.code[idx], seg.held[idx] = states[idx], self.codes[idx], held
             seg.ret[idx], seg.steps[idx] = 0.0, 0

@@ -154,9 +154,11 @@ def test_greedy_training_is_deterministic_given_state():
 
 
 def test_reselect_mode_learns_and_logs_the_planner_term(tmp_path):
-    config = tiny_config(code_mode="reselect", reselect_every=2)
+    """Explored switches are charged lambda; the learned master keeps one code per episode."""
+    config = tiny_config(code_mode="reselect", reselect_every=2, master_eps=0.2)
     summary = run(start(config, tmp_path), tmp_path, progress=False)
     assert summary["train_win_rate"] == 1.0
+    assert summary["single_code_share"] == 1.0
     rows = [json.loads(line) for line in (tmp_path / "metrics.jsonl").read_text().splitlines()]
     assert min(r["train_return_planner"] for r in rows) < 0.0  # switches were charged
     assert all(r["train_return_planner"] <= 0.0 for r in rows)

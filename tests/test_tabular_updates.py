@@ -91,12 +91,31 @@ def test_fixed_mode_truncation_does_not_bootstrap_the_master():
     assert sorted(chosen.tolist()) == [0.0, 1.0]  # target 0 (no reward, nothing after), not 0.95
 
 
-def test_untried_switches_are_optimistic_minus_the_known_penalty():
+def test_only_the_first_choice_is_optimistic_and_an_untried_switch_costs_the_penalty():
     agent = TabularHierarchy(3, 2, 4, 3, master_init=1.0, switch_cost=0.05)
     held = agent.master_q[0, 0, 0]  # (K + 1, K): rows = the code being followed
-    assert np.allclose(np.diag(held[:3]), 1.0)  # keeping the code
-    assert np.allclose(held[:3][~np.eye(3, dtype=bool)], 0.95)  # switching costs lambda
+    assert np.allclose(np.diag(held[:3]), 0.0)  # keeping the code
+    assert np.allclose(held[:3][~np.eye(3, dtype=bool)], -0.05)  # switching costs lambda
     assert np.allclose(held[3], 1.0)  # an episode's first choice switches nothing
+
+
+def test_a_reselection_keeps_the_code_unless_a_switch_has_earned_more():
+    """Re-select mode: the equipartition picks each episode's first code; at a re-selection
+    the master's own values decide: a learned keep value (0.5) beats every untried switch
+    (optimistic switches, 1 - lambda, did not), one below the switch penalty loses to them."""
+    spec = MazeSpec.from_text("#########\n#S.....G#\n#########")
+    goal = spec.index(spec.goals[0])
+    params = TabularParams(codes=3, code_mode="reselect", reselect_every=2, lam=0.05)
+    for keep_value, expect_switch in ((0.5, False), (-1.0, True)):
+        agent = TabularHierarchy(spec.n_states, spec.n_states, 4, 3, 1.0, 1.0, switch_cost=0.05)
+        agent.master_q[0, :, goal, np.arange(3), np.arange(3)] = keep_value
+        env = BatchedGridMaze(spec, 8, max_episode_steps=20)
+        runner = HierarchyRunner(agent, env, params, None, np.random.default_rng(0), [goal])
+        runner.step(0.0, 0.0, learn_worker=False, learn_master=False)
+        first = runner.codes.copy()
+        for _ in range(2):
+            runner.step(0.0, 0.0, learn_worker=False, learn_master=False)
+        assert (runner.codes != first).all() == expect_switch
 
 
 @pytest.mark.parametrize("assign", ["greedy", "equipartition"])

@@ -1,17 +1,20 @@
 #!/usr/bin/env bash
-# Single-setting probes quoted in the README, 3 seeds each (the built-in large mazes with
-# the defaults: 5), written to
-# docs/results/probes.json. Run from the repository root with the venv active:
-#   bash docs/results/probes.sh
+# Single-setting probes quoted in the README, 3 seeds each (5 for re-select and the built-in
+# large mazes with the defaults), written to docs/results/probes.json. Run from the repository
+# root with the venv active:
+#   bash docs/results/probes.sh              # every probe
+#   bash docs/results/probes.sh NAME...      # only these; the file keeps the others' entries
 set -euo pipefail
 out=$(mktemp -d)
-probe() {  # name, then `ihrl train grid` arguments
+only=" $* "
+probe() {  # name, seeds, then `ihrl train grid` arguments
   local name=$1 seeds=$2; shift 2
+  [[ "$only" == "  " || "$only" == *" $name "* ]] || return 0
   for ((s = 0; s < seeds; s++)); do
     ihrl train grid "$@" --seed "$s" --out "$out/$name/seed$s" --no-progress > /dev/null
   done
 }
-probe open_8goals_reselect 3 --config open_8goals --code-mode reselect
+probe open_8goals_reselect 5 --config open_8goals --code-mode reselect
 probe four_rooms_4goals_window4 3 --config four_rooms_4goals --window 4
 probe four_rooms_8goals_window4 3 --config four_rooms_8goals --window 4
 probe nine_rooms_defaults 5 --maze nine_rooms --codes 8
@@ -23,7 +26,8 @@ from experiments.rundir import write_json
 from experiments.stats import aggregate
 keys = ("train_win_rate", "single_code_share", "mutual_information_nats",
         "mutual_information_max_nats", "env_steps")
-out = {}
+results = Path("docs/results/probes.json")
+out = json.loads(results.read_text()) if results.exists() else {}
 for probe in sorted(Path(sys.argv[1]).iterdir()):
     runs = [json.loads((d / "metrics.json").read_text()) for d in sorted(probe.iterdir())]
     out[probe.name] = {
@@ -33,6 +37,6 @@ for probe in sorted(Path(sys.argv[1]).iterdir()):
             [r["mutual_information_nats"] / r["mutual_information_max_nats"] for r in runs]
         ),
     }
-write_json(Path("docs/results/probes.json"), out)
+write_json(results, dict(sorted(out.items())))
 PY
 rm -rf "$out"
