@@ -228,6 +228,8 @@ class HierarchyRunner:
         if copy_of_env is not None and len(self.goal_pool) == n:  # a copy: its envs' goals
             pools = [np.unique(self.goal_pool[self.copy == cp]) for cp in range(len(pools))]
         self._copy_goals = pools
+        self._one_goal_per_copy = all(len(goals) == 1 for goals in pools)
+        self._copy_goals_array = np.array(pools) if self._one_goal_per_copy else None
         self._segments: list[tuple[np.ndarray, ...]] = []
         self._vector_steps = 0
         self.episodes: list[Episode] = []
@@ -349,17 +351,26 @@ class HierarchyRunner:
         """Codes for the decisions ``idx``: per (copy, state, followed code), the best
         assignment of the copy's goals to codes with no code beyond its share; exact ties
         broken at random (seeded), a uniform code with prob. ``eps_master``."""
-        codes = np.empty(len(idx), dtype=np.int64)
-        keys = np.stack([self.copy[idx], states, held], axis=1)
-        groups, which = np.unique(keys, axis=0, return_inverse=True)
-        for i, (cp, s, h) in enumerate(groups):
-            goals = self._copy_goals[cp]
-            n = len(goals)
-            q = self.agent.master_values(np.full(n, cp), np.full(n, s), goals, np.full(n, h))
-            q = q + 1e-9 * self.rng.random(q.shape)  # random among exact ties
-            assigned = equipartition_codes(q)
-            rows = np.flatnonzero(which.ravel() == i)
-            codes[rows] = assigned[np.searchsorted(goals, self.env.goals[idx[rows]])]
+        shape = (len(self._copy_goals), self.agent.worker_q.shape[1], self.params.codes + 1)
+        keys = np.ravel_multi_index((self.copy[idx], states, held), shape)
+        keys, which = np.unique(keys, return_inverse=True)  # sorted like (copy, state, held)
+        groups = np.stack(np.unravel_index(keys, shape), axis=1)
+        if self._one_goal_per_copy:
+            # (the generalisation protocol) each group's best code, in one batch, with the
+            # tie noise the loop below would draw, in the same order
+            cp, s, h = groups.T
+            q = self.agent.master_values(cp, s, self._copy_goals_array[cp, 0], h)
+            codes = (q + 1e-9 * self.rng.random(q.shape)).argmax(axis=1)[which]
+        else:
+            codes = np.empty(len(idx), dtype=np.int64)
+            for i, (cp, s, h) in enumerate(groups):
+                goals = self._copy_goals[cp]
+                n = len(goals)
+                q = self.agent.master_values(np.full(n, cp), np.full(n, s), goals, np.full(n, h))
+                q = q + 1e-9 * self.rng.random(q.shape)  # random among exact ties
+                assigned = equipartition_codes(q)
+                rows = np.flatnonzero(which == i)
+                codes[rows] = assigned[np.searchsorted(goals, self.env.goals[idx[rows]])]
         explore = self.rng.random(len(idx)) < eps_master
         return np.where(explore, self.rng.integers(self.params.codes, size=len(idx)), codes)
 
