@@ -15,6 +15,7 @@ from gymnasium import spaces
 from torch import nn
 
 from agents.assignment import balanced_assignment, equipartition_codes
+from agents.inputs import InputStats, standardizer
 from agents.params import NeuralParams, PosteriorArch
 from agents.posterior import CodePosterior
 from agents.rewards import posterior_reward, smdp_target
@@ -33,8 +34,17 @@ def action_width(space: gym.Space) -> int:
 class FeaturePosterior(CodePosterior):
     """q(c | xi) over a (B, L, D) window of snippet tokens: an MLP, a 1-D convolution or a GRU."""
 
-    def __init__(self, token_size: int, window: int, n_codes: int, arch: str, hidden: int):
+    def __init__(
+        self,
+        token_size: int,
+        window: int,
+        n_codes: int,
+        arch: str,
+        hidden: int,
+        inputs: nn.Module | None = None,
+    ):
         super().__init__(n_codes)
+        self.inputs = inputs or nn.Identity()  # per token: achieved goal, action, valid flag
         if arch not in PosteriorArch.__args__:
             raise ValueError(f"posterior_arch {arch!r} unknown; choose one of {PosteriorArch}")
         self.arch, self.window = arch, window
@@ -54,6 +64,7 @@ class FeaturePosterior(CodePosterior):
         self.head = nn.Sequential(nn.Linear(hidden, hidden), nn.ReLU(), nn.Linear(hidden, n_codes))
 
     def forward(self, snippets: torch.Tensor) -> torch.Tensor:
+        snippets = self.inputs(snippets)
         if self.arch == "conv":
             h = self.body(snippets.transpose(1, 2))
         elif self.arch == "gru":
@@ -73,8 +84,9 @@ class FeaturePosterior(CodePosterior):
 class MasterNetwork(nn.Module):
     """Q(s, g, .) over the K codes, from the world's observation and desired goal."""
 
-    def __init__(self, in_size: int, n_codes: int, hidden: int):
+    def __init__(self, in_size: int, n_codes: int, hidden: int, inputs: nn.Module | None = None):
         super().__init__()
+        self.inputs = inputs or nn.Identity()  # observation, desired goal, followed code
         self.net = nn.Sequential(
             nn.Linear(in_size, hidden),
             nn.ReLU(),
@@ -84,7 +96,7 @@ class MasterNetwork(nn.Module):
         )
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
-        return self.net(x)
+        return self.net(self.inputs(x))
 
 
 def master_input(obs: dict, held: int, n_codes: int) -> np.ndarray:
@@ -98,21 +110,37 @@ def master_input(obs: dict, held: int, n_codes: int) -> np.ndarray:
 class Hierarchy:
     """Master, posterior and their optimisers; shared by every env wrapper of one run."""
 
-    def __init__(self, env: gym.Env, params: NeuralParams, seed: int, device: str = "cpu") -> None:
+    def __init__(
+        self,
+        env: gym.Env,
+        params: NeuralParams,
+        seed: int,
+        device: str = "cpu",
+        stats: InputStats | None = None,
+    ) -> None:
+        """``stats``: standardise the master's and the posterior's inputs with them."""
         self.params, self.device = params, torch.device(device)
         self.rng = np.random.default_rng(seed)
-        obs_space = env.observation_space
-        in_size = sum(int(np.prod(obs_space[k].shape)) for k in ("observation", "desired_goal"))
-        in_size += params.codes + 1
+        width = {key: int(np.prod(space.shape)) for key, space in env.observation_space.items()}
+        master_keys = [(k, width[k]) for k in ("observation", "desired_goal")]
+        master_keys.append(("code", params.codes + 1))
         self.token_size = snippet_token_size(env)
         self.action_space = env.action_space
-        self.master = MasterNetwork(in_size, params.codes, params.master_hidden).to(device)
+        token_keys = [("achieved_goal", width["achieved_goal"])]
+        token_keys.append(("action", self.token_size - width["achieved_goal"]))
+        self.master = MasterNetwork(
+            sum(w for _, w in master_keys),
+            params.codes,
+            params.master_hidden,
+            standardizer(stats, master_keys),
+        ).to(device)
         self.posterior = FeaturePosterior(
             self.token_size,
             params.window,
             params.codes,
             params.posterior_arch,
             params.posterior_hidden,
+            standardizer(stats, token_keys),
         ).to(device)
         self.master_opt = torch.optim.Adam(self.master.parameters(), lr=params.master_lr)
         self.posterior_opt = torch.optim.Adam(self.posterior.parameters(), lr=params.posterior_lr)

@@ -4,6 +4,7 @@
   m steps in re-select mode), keeps the snippet window and hands both to the buffer in ``info``;
 * :class:`IntrinsicReplayBuffer`, which stores the env + planner reward apart from the snippet
   and adds the posterior reward **at sample time**, so it stays fresh as the posterior learns;
+* :class:`StandardizedInputs`, the worker's input standardisation (a features extractor);
 * :class:`HierarchyCallback`, the update schedule: the posterior every few steps, the master at
   a slower timescale, an evaluation hook;
 * checkpoint helpers that read and write the buffer and the worker as data.
@@ -23,8 +24,11 @@ from stable_baselines3.common.base_class import BaseAlgorithm
 from stable_baselines3.common.buffers import DictReplayBuffer
 from stable_baselines3.common.callbacks import BaseCallback
 from stable_baselines3.common.save_util import load_from_zip_file, recursive_setattr
+from stable_baselines3.common.torch_layers import CombinedExtractor
+from torch import nn
 
 from agents.episode import Episode, Segment
+from agents.inputs import InputStats, Standardize
 from agents.neural import Hierarchy, master_input
 
 
@@ -35,6 +39,26 @@ class StepInfo(dict):
 
     def __deepcopy__(self, memo: dict) -> StepInfo:
         return StepInfo(self)
+
+
+class StandardizedInputs(CombinedExtractor):
+    """SB3's own dict-observation extractor, each key with statistics standardised first
+    (:mod:`agents.inputs`); passed as the policy's ``features_extractor_class``."""
+
+    def __init__(self, observation_space: spaces.Dict, stats: InputStats) -> None:
+        super().__init__(observation_space)
+        self.inputs = nn.ModuleDict(
+            {
+                key: Standardize(stats.centre[key], stats.scale[key])
+                for key in observation_space.spaces
+                if key in stats.centre
+            }
+        )
+
+    def forward(self, observations: dict) -> torch.Tensor:
+        return super().forward(
+            {k: self.inputs[k](v) if k in self.inputs else v for k, v in observations.items()}
+        )
 
 
 class CodeConditionedEnv(gym.Wrapper):

@@ -114,17 +114,22 @@ class MultiGoalEnv(gym.Env, Generic[GoalT]):
 class TrainingReward(gym.Wrapper):
     """The reward a learner trains on, in ``step`` and in ``compute_reward`` alike (so HER's
     relabelled rewards are the same function): the sparse success reward, or with ``dense``
-    minus the distance to the goal (gymnasium-robotics' ``HandReachDense``), minus ``cost``
-    per step. Success, and so termination and every reported number, stays the world's test.
+    minus the distance to the goal (gymnasium-robotics' ``HandReachDense``) over ``scale``,
+    minus ``cost`` per step. Success, and so termination and every reported number, stays the
+    world's test. With ``scale`` the success distance (the hand's 1 cm), a step costs the
+    success radii still to go: in metres the term was too small against the step cost and
+    SAC's entropy bonus to steer anything.
 
     A step cost of 1 turns success rewards 1 / 0 into HER's 0 / -1: with termination on
     success, ending the episode is then worth something; SAC's entropy bonus otherwise pays a
     worker for staying alive, and it learns to avoid the goal.
     """
 
-    def __init__(self, env: gym.Env, cost: float = 0.0, dense: bool = False) -> None:
+    def __init__(
+        self, env: gym.Env, cost: float = 0.0, dense: bool = False, scale: float = 1.0
+    ) -> None:
         super().__init__(env)
-        self.cost, self.dense = cost, dense
+        self.cost, self.dense, self.scale = cost, dense, scale
 
     def step(self, action):
         obs, reward, terminated, truncated, info = self.env.step(action)
@@ -137,7 +142,6 @@ class TrainingReward(gym.Wrapper):
             return -self._distance(achieved_goal, desired_goal) - self.cost
         return self.env.unwrapped.compute_reward(achieved_goal, desired_goal, info) - self.cost
 
-    @staticmethod
-    def _distance(achieved_goal, desired_goal) -> np.ndarray:
+    def _distance(self, achieved_goal, desired_goal) -> np.ndarray:
         diff = np.asarray(achieved_goal, dtype=np.float64) - np.asarray(desired_goal)
-        return np.linalg.norm(diff, axis=-1)
+        return np.linalg.norm(diff, axis=-1) / self.scale

@@ -181,6 +181,17 @@ class NeuralConfig(NeuralParams):
     step_cost: float = param(
         0.0, "subtracted from every training reward, both methods", low=0.0, high=100.0
     )
+    dense_scale: float = param(
+        1.0,
+        "dense reward: minus the goal distance over this (the hand: its 1 cm success distance)",
+        low=0.0,
+        low_open=True,
+    )
+    standardize_inputs: bool = param(
+        False,
+        "standardise every network's inputs (worker, master, posterior), both methods, with "
+        "statistics of 2000 random-action steps measured before training (the hand)",
+    )
     record_training: bool = param(
         False, "write training.rrd: each evaluation's greedy paths over env steps"
     )

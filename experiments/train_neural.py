@@ -25,11 +25,13 @@ from stable_baselines3.common.vec_env import DummyVecEnv
 from tqdm import tqdm
 
 from agents.episode import TERMS, Episode
+from agents.inputs import InputStats, measure_input_stats
 from agents.neural import Hierarchy, snippet_token_size
 from agents.sb3 import (
     CodeConditionedEnv,
     HierarchyCallback,
     IntrinsicReplayBuffer,
+    StandardizedInputs,
     buffer_state,
     code_wrapper,
     find_wrapper,
@@ -65,10 +67,13 @@ def algo_name(config: NeuralConfig, env: MultiGoalEnv) -> str:
     return name
 
 
-def sb3_kwargs(c: NeuralConfig, algo: str, intrinsic: dict | None) -> dict[str, Any]:
+def sb3_kwargs(
+    c: NeuralConfig, algo: str, intrinsic: dict | None, stats: InputStats | None = None
+) -> dict[str, Any]:
     """The SB3 algorithm's arguments; ``intrinsic`` (the hierarchy's buffer arguments) picks
     the intrinsic buffer, None the flat baseline's HER buffer. Both relabel with HER's
-    ``her_goals`` (k relabelled per real transition: a share k / (k + 1))."""
+    ``her_goals`` (k relabelled per real transition: a share k / (k + 1)); ``stats``
+    standardise the policy's inputs."""
     kwargs: dict[str, Any] = {
         "learning_rate": c.learning_rate,
         "buffer_size": c.buffer_size,
@@ -82,6 +87,11 @@ def sb3_kwargs(c: NeuralConfig, algo: str, intrinsic: dict | None) -> dict[str, 
         "device": torch_device(c.device),
         "verbose": 0,
     }
+    if stats is not None:
+        kwargs["policy_kwargs"].update(
+            features_extractor_class=StandardizedInputs,
+            features_extractor_kwargs={"stats": stats},
+        )
     if algo == "dqn":
         kwargs.update(
             exploration_fraction=c.exploration_fraction,
@@ -133,7 +143,9 @@ class NeuralTraining:
         self.world = make_world(c.world_settings())  # fails here on a bad maze / goal / world
         self.algo = algo_name(c, self.world)
         check_buffer_memory(c, self.world)
-        self.hierarchy = Hierarchy(self.world, c, seed=c.seed, device=torch_device(c.device))
+        stats = measure_input_stats(self._world(), c.seed) if c.standardize_inputs else None
+        device = torch_device(c.device)
+        self.hierarchy = Hierarchy(self.world, c, seed=c.seed, device=device, stats=stats)
         self.history: list[dict] = []
         self.snapshots: list = []  # (env steps, recorded greedy episodes) when recording
         self.wall_clock_s = 0.0
@@ -148,7 +160,7 @@ class NeuralTraining:
                 "goal_dim": goal_dim,
             }
         self.model = ALGOS[self.algo](
-            "MultiInputPolicy", self.vec_env, **sb3_kwargs(c, self.algo, intrinsic)
+            "MultiInputPolicy", self.vec_env, **sb3_kwargs(c, self.algo, intrinsic, stats)
         )
         if self.hierarchical:
             buffer = self.model.replay_buffer
@@ -180,7 +192,9 @@ class NeuralTraining:
         c = self.config
         world = make_world(c.world_settings())
         dense = c.reward == "dense"
-        return TrainingReward(world, c.step_cost, dense) if c.step_cost or dense else world
+        if not (c.step_cost or dense):
+            return world
+        return TrainingReward(world, c.step_cost, dense, c.dense_scale)
 
     def _make_train_env(self):
         return Monitor(self._wrap(EpisodeLog(self._world()), explore=True))

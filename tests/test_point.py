@@ -104,3 +104,6 @@ def test_dense_reward_is_minus_the_distance_in_step_and_relabelling_success_unch
     ag = np.array([[0.0, 0.0], [3.0, 4.0]])
     relabelled = env.get_wrapper_attr("compute_reward")(ag, np.zeros((2, 2)), {})
     np.testing.assert_allclose(relabelled, [-0.5, -5.5])
+    in_radii = TrainingReward(PointMaze("u_maze"), 0.5, dense=True, scale=0.5)
+    relabelled = in_radii.get_wrapper_attr("compute_reward")(ag, np.zeros((2, 2)), {})
+    np.testing.assert_allclose(relabelled, [-0.5, -10.5])

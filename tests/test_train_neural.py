@@ -81,8 +81,9 @@ def rows_without_clock(run_dir) -> list[dict]:
         {"world": "point-maze", "train_goals": [[1, 3], [3, 1]]},
         {"world": "point-maze", "train_goals": [[1, 3], [3, 1]], "method": "flat_her"},
         {"world": "point-maze", "train_goals": [[1, 3], [3, 1]], "code_mode": "reselect"},
+        {"world": "point-arena", "standardize_inputs": True},
     ],
-    ids=["arena", "maze", "maze-flat", "maze-reselect"],
+    ids=["arena", "maze", "maze-flat", "maze-reselect", "arena-standardized"],
 )
 def test_interrupted_run_resumes_to_the_uninterrupted_numbers(tmp_path, world):
     """Stopped mid-episode at step 500 and resumed, every metrics row (start noise on, the
@@ -219,3 +220,40 @@ def test_same_seed_gives_identical_metrics(tmp_path):
         summary.pop("wall_clock_s")
         summaries.append((summary, (out / "metrics.jsonl").read_text()))
     assert summaries[0] == summaries[1]
+
+
+@pytest.mark.parametrize("method", ["ihrl", "flat_her"])
+def test_standardized_inputs_reach_every_network_and_only_with_the_flag(tmp_path, method):
+    """With ``standardize_inputs`` the worker's extractor, the master and the posterior map
+    the measured centre of their inputs to 0 (one-hot parts pass unchanged); without it no
+    network holds statistics, so every other config keeps its numbers and state dicts."""
+    plain = train_neural.start(tiny_config(method=method), tmp_path / "plain")
+    assert not any("centre" in k for k in plain.model.policy.state_dict())
+    assert not any("centre" in k for k in plain.hierarchy.master.state_dict())
+    training = train_neural.start(
+        tiny_config(method=method, standardize_inputs=True), tmp_path / "std"
+    )
+    extractor = training.model.policy.actor.features_extractor
+    assert extractor.inputs["observation"].centre.abs().max() > 0  # measured, not identity
+    obs, standardized = {}, []
+    for key, space in training.vec_env.observation_space.items():  # the extractor's order
+        width = space.n if hasattr(space, "n") else int(np.prod(space.shape))
+        if key in extractor.inputs:
+            obs[key] = extractor.inputs[key].centre[None]
+            standardized.append(torch.ones(width, dtype=torch.bool))
+        else:
+            obs[key] = torch.zeros(1, width)
+            standardized.append(torch.zeros(width, dtype=torch.bool))
+    features = extractor(obs)[0]
+    torch.testing.assert_close(
+        features[torch.cat(standardized)], torch.zeros(int(sum(map(sum, standardized))))
+    )
+    master = training.hierarchy.master.inputs
+    torch.testing.assert_close(master(master.centre[None])[0], torch.zeros_like(master.centre))
+    codes = training.hierarchy.params.codes + 1
+    assert (master.centre[-codes:] == 0).all() and (master.scale[-codes:] == 1).all()
+    posterior = training.hierarchy.posterior.inputs
+    goal = training.world.observation_space["achieved_goal"].shape[0]
+    desired = master.centre[-codes - goal : -codes]  # goals share the achieved goal's statistics
+    torch.testing.assert_close(posterior.centre[:goal], desired)
+    assert (posterior.centre[goal:] == 0).all()  # the action and the valid flag pass unchanged
