@@ -145,6 +145,7 @@ class Hierarchy:
         self.master_opt = torch.optim.Adam(self.master.parameters(), lr=params.master_lr)
         self.posterior_opt = torch.optim.Adam(self.posterior.parameters(), lr=params.posterior_lr)
         self.master_eps = params.master_eps_start
+        self.temperature = params.assign_temperature
         self.segments: deque[tuple] = deque(maxlen=params.master_capacity)
         self.decisions: deque[np.ndarray] = deque(maxlen=params.assign_window)
 
@@ -182,7 +183,7 @@ class Hierarchy:
             k = max(1, len(context) // 8)
             nearest = distance <= np.partition(distance, k - 1)[k - 1]  # ties included
             return int(np.bincount(codes[nearest], minlength=p.codes).argmax())
-        probs = balanced_assignment(self.values(np.stack(self.decisions)), p.assign_temperature)
+        probs = balanced_assignment(self.values(np.stack(self.decisions)), self.temperature)
         return int(rng.choice(p.codes, p=probs[-1] / probs[-1].sum()))
 
     def assign_codes(self, x: np.ndarray) -> np.ndarray:
@@ -190,7 +191,7 @@ class Hierarchy:
         assignment's most likely code per row (sinkhorn), else the greedy code."""
         values = self.values(x)
         if self.params.master_assign == "sinkhorn" and len(x) > 1:
-            values = balanced_assignment(values, self.params.assign_temperature)
+            values = balanced_assignment(values, self.temperature)
         return values.argmax(axis=1)
 
     def start_inputs(self, observations: np.ndarray, goals: np.ndarray) -> np.ndarray:
@@ -208,7 +209,7 @@ class Hierarchy:
         x = self.start_inputs(np.repeat(observations, g, 0), np.tile(goals, (n, 1)))
         values = self.values(x).reshape(n, g, -1)
         if self.params.master_assign == "sinkhorn" and g > 1:
-            values = balanced_assignment(values, self.params.assign_temperature)
+            values = balanced_assignment(values, self.temperature)
         return values.argmax(axis=-1)
 
     def intrinsic_reward(self, snippets: np.ndarray, codes: np.ndarray) -> np.ndarray:
@@ -247,10 +248,13 @@ class Hierarchy:
         return loss
 
     def set_progress(self, fraction: float) -> None:
-        """Decay the master's exploration with the share of training done."""
+        """Decay the master's exploration and assignment temperature with the share of
+        training done."""
         p = self.params
         frac = min(1.0, fraction / max(p.master_eps_fraction, 1e-9))
         self.master_eps = p.master_eps_start + frac * (p.master_eps_end - p.master_eps_start)
+        start, end = p.assign_temperature, p.assign_temperature_end
+        self.temperature = start + frac * (end - start)
 
     def state(self) -> dict:
         return {
@@ -262,6 +266,7 @@ class Hierarchy:
             "decisions": list(self.decisions),
             "rng": self.rng.bit_generator.state,
             "master_eps": self.master_eps,
+            "temperature": self.temperature,
         }
 
     def load_state(self, state: dict) -> None:
@@ -272,4 +277,4 @@ class Hierarchy:
         self.segments.extend(state["segments"])
         self.decisions.extend(state["decisions"])
         self.rng.bit_generator.state = state["rng"]
-        self.master_eps = state["master_eps"]
+        self.master_eps, self.temperature = state["master_eps"], state["temperature"]

@@ -137,6 +137,14 @@ class NeuralParams(CoreParams):
         high=100.0,
         low_open=True,
     )
+    assign_temperature_end: float = param(
+        0.5,
+        "the temperature after the decay (with master exploration's schedule); lower makes late "
+        "training episodes keep each goal's code, so the posterior learns one code per goal",
+        low=0.0,
+        high=100.0,
+        low_open=True,
+    )
     worker_hindsight: bool = param(
         True,
         "relabel sampled worker transitions with the code the master assigns to a goal "
