@@ -164,6 +164,46 @@ def test_sinkhorn_master_keeps_every_code_in_use_where_the_greedy_one_collapses(
     assert used["sinkhorn"] == {0, 1, 2, 3}
 
 
+def test_assignment_temperature_decays_with_master_exploration_and_sharpens_the_codes():
+    """assign_temperature_end: the temperature follows master exploration's schedule (and
+    resumes with it); at the low end, a goal's exploring codes concentrate on its best one."""
+    world = PointArena()
+    goals = world.goals[::2]
+    params = NeuralParams(codes=4, assign_temperature=0.5, assign_temperature_end=0.02)
+    h = Hierarchy(world, params, seed=0)
+    h.set_progress(0.0)
+    assert h.temperature == 0.5
+    h.set_progress(params.master_eps_fraction / 2)
+    assert h.temperature == pytest.approx(0.26)
+    h.set_progress(1.0)
+    assert h.temperature == pytest.approx(0.02)
+    again = Hierarchy(world, params, seed=0)
+    again.load_state(h.state())
+    assert again.temperature == h.temperature
+    # a master that prefers code i for goal i, its values noisy as a learning network's
+    noise = np.random.default_rng(0)
+    obs_dim = world.observation_space["observation"].shape[0]
+    targets = np.stack([world.goal_vector(g) for g in goals])
+
+    def values(x):
+        goal = x[:, obs_dim : obs_dim + targets.shape[1]]
+        nearest = ((goal[:, None] - targets[None]) ** 2).sum(-1).argmin(1)
+        return np.eye(4)[nearest] + noise.normal(scale=0.25, size=(len(x), 4))
+
+    h.values = values
+    spread = {}
+    for progress in (0.0, 1.0):
+        h.set_progress(progress)
+        h.master_eps = 0.0
+        env = CodeConditionedEnv(world, h)
+        picks = {i: [] for i in range(4)}
+        for i in range(200):
+            env.reset(seed=i, options={"goal": goals[i % 4]})
+            picks[i % 4].append(env._code)
+        spread[progress] = np.mean([np.mean(np.array(c) == i) for i, c in picks.items()])
+    assert spread[1.0] > 0.95 and spread[0.0] < 0.9  # late: each goal keeps its own code
+
+
 def test_greedy_master_is_unchanged_by_the_assignment_rule():
     _, h = arena_hierarchy(codes=4)
     collapsed_master(h)
