@@ -163,4 +163,11 @@ def fingertip_table(run: NeuralRun) -> dict:
     motion = fingertip_motion(
         [ep.positions for ep in forced], [ep.codes for ep in forced], run.config.codes
     )
-    return {"fingertips": list(FINGERS), "fingertip_motion_m_per_code": motion.tolist()}
+    # the thumb moves in every pinch: a code's finger is the other tip it moves most
+    dominant = [FINGERS[int(row[: len(FINGERS) - 1].argmax())] for row in motion]
+    return {
+        "fingertips": list(FINGERS),
+        "fingertip_motion_m_per_code": motion.tolist(),
+        "dominant_finger_per_code": dominant,
+        "distinct_dominant_fingers": len(set(dominant)),
+    }

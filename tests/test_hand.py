@@ -71,6 +71,10 @@ def test_hand_smoke_run_writes_a_complete_run_directory(tmp_path):
     summary = json.loads((out / "metrics.json").read_text())
     motion = np.array(summary["fingertip_motion_m_per_code"])
     assert motion.shape == (4, 5) and np.all(motion >= 0)
+    fingers = ["first", "middle", "ring", "little"]  # the thumb is in every pinch
+    expected = [fingers[int(np.argmax(row[:4]))] for row in motion]
+    assert summary["dominant_finger_per_code"] == expected
+    assert summary["distinct_dominant_fingers"] == len(set(expected))
     for name in (
         "learning_curves.png",
         "code_usage.png",
