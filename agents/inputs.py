@@ -2,8 +2,7 @@
 
 The Shadow hand's fingertips move a few centimetres around positions near 1 m, and its joint
 velocities span orders of magnitude: fed raw, a network can hardly tell one pinch goal from
-another (flat SAC + HER on the hand: no learning at all in 30k steps; standardised, the
-training return rose from -660 to -200). HER's reference implementation standardises every
+another (docs/results/hand_ablation.json). HER's reference implementation standardises every
 input with running statistics; here they are measured once, before training, from
 random-action rollouts of a fresh world with a seeded generator, so a run and its resume see
 the same constants and nothing else's random stream moves. Goals live in the achieved goal's
