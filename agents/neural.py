@@ -277,4 +277,6 @@ class Hierarchy:
         self.segments.extend(state["segments"])
         self.decisions.extend(state["decisions"])
         self.rng.bit_generator.state = state["rng"]
-        self.master_eps, self.temperature = state["master_eps"], state["temperature"]
+        self.master_eps = state["master_eps"]
+        # a checkpoint from before the decay existed ran at the start temperature throughout
+        self.temperature = state.get("temperature", self.params.assign_temperature)

@@ -66,7 +66,9 @@ class TabularParams(CoreParams):
         4, "vector steps between master updates (the slower timescale)", low=1
     )
     master_init: float = param(
-        1.0, "initial master values; optimistic (the best env return) so every code is tried"
+        1.0,
+        "initial master values of an episode's first choice; optimistic (the best env return) "
+        "so every code is tried (a re-selection's start at 0 to keep, -lam to switch)",
     )
     worker_init: float = param(
         1.0, "initial worker values; optimistic so a fresh code explores systematically"

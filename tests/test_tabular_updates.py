@@ -134,3 +134,26 @@ def test_equipartition_master_gives_distinct_goals_distinct_codes(assign):
     assert all(len(codes) == 1 for codes in by_goal.values())
     used = {c for codes in by_goal.values() for c in codes}
     assert used == ({0} if assign == "greedy" else {0, 1, 2, 3})
+
+
+def test_one_goal_per_copy_batch_gives_the_assignment_loops_codes_and_random_stream():
+    """The generalisation protocol's fast path (every copy holds one goal) picks what the
+    per-group assignment picks and leaves the generator where the loop leaves it."""
+    spec = MazeSpec.from_text("#######\n#G...G#\n#..S..#\n#G...G#\n#######")
+    goals = np.array([spec.index(g) for g in spec.goals])
+    agent = TabularHierarchy(spec.n_states, spec.n_states, 4, 4, copies=4)
+    agent.master_q = np.random.default_rng(1).integers(0, 3, agent.master_q.shape).astype(float)
+    env = BatchedGridMaze(spec, 4, max_episode_steps=5)
+    params = TabularParams(codes=4)
+    picked = []
+    for fast in (True, False):
+        runner = HierarchyRunner(
+            agent, env, params, None, np.random.default_rng(0), goals, copy_of_env=np.arange(4)
+        )
+        assert runner._one_goal_per_copy
+        runner._one_goal_per_copy = fast
+        idx = np.arange(4)
+        states = np.array([spec.index(spec.starts[0])] * 2 + [goals[0]] * 2)
+        codes = runner._equipartition(idx, states, np.full(4, 4), 0.0)
+        picked.append((codes.tolist(), runner.rng.random()))
+    assert picked[0] == picked[1]
