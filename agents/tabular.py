@@ -228,8 +228,8 @@ class HierarchyRunner:
         if copy_of_env is not None and len(self.goal_pool) == n:  # a copy: its envs' goals
             pools = [np.unique(self.goal_pool[self.copy == cp]) for cp in range(len(pools))]
         self._copy_goals = pools
-        self._one_goal_per_copy = all(len(goals) == 1 for goals in pools)
-        self._copy_goals_array = np.array(pools) if self._one_goal_per_copy else None
+        # each copy's only goal (the generalisation protocol), or None
+        self._only_goal = np.concatenate(pools) if all(len(g) == 1 for g in pools) else None
         self._segments: list[tuple[np.ndarray, ...]] = []
         self._vector_steps = 0
         self.episodes: list[Episode] = []
@@ -355,11 +355,11 @@ class HierarchyRunner:
         keys = np.ravel_multi_index((self.copy[idx], states, held), shape)
         keys, which = np.unique(keys, return_inverse=True)  # sorted like (copy, state, held)
         groups = np.stack(np.unravel_index(keys, shape), axis=1)
-        if self._one_goal_per_copy:
+        if self._only_goal is not None:
             # (the generalisation protocol) each group's best code, in one batch, with the
             # tie noise the loop below would draw, in the same order
             cp, s, h = groups.T
-            q = self.agent.master_values(cp, s, self._copy_goals_array[cp, 0], h)
+            q = self.agent.master_values(cp, s, self._only_goal[cp], h)
             codes = (q + 1e-9 * self.rng.random(q.shape)).argmax(axis=1)[which]
         else:
             codes = np.empty(len(idx), dtype=np.int64)

@@ -150,8 +150,9 @@ def test_one_goal_per_copy_batch_gives_the_assignment_loops_codes_and_random_str
         runner = HierarchyRunner(
             agent, env, params, None, np.random.default_rng(0), goals, copy_of_env=np.arange(4)
         )
-        assert runner._one_goal_per_copy
-        runner._one_goal_per_copy = fast
+        assert runner._only_goal is not None
+        if not fast:
+            runner._only_goal = None
         idx = np.arange(4)
         states = np.array([spec.index(spec.starts[0])] * 2 + [goals[0]] * 2)
         codes = runner._equipartition(idx, states, np.full(4, 4), 0.0)
