@@ -28,11 +28,34 @@ def snippets_of(episodes: list[Episode], window: int) -> tuple[np.ndarray, np.nd
 def interpretability(
     episodes: list[Episode], posterior: SnippetPosterior, n_codes: int
 ) -> dict[str, float]:
-    """Posterior accuracy and I(c; xi) on the snippets of ``episodes`` (tabular posterior)."""
+    """Posterior accuracy and I(c; xi) on the snippets of ``episodes`` (tabular posterior),
+    with the most any posterior could reach on those same snippets."""
     states, actions, codes = snippets_of(episodes, posterior.window)
+    tokens = posterior.tokens(states, actions)
+    log_q = posterior.log_probs(tokens) if len(codes) else np.zeros((0, n_codes))
+    return {**information(log_q, codes, n_codes), **rollout_information(tokens, codes)}
+
+
+def rollout_information(tokens: np.ndarray, codes: np.ndarray) -> dict[str, float]:
+    """What the rollouts themselves allow: H(c) over their snippets, and the plug-in
+    I(c; xi) of the empirical joint, which the best posterior of these exact snippets reaches.
+
+    Every step is one snippet, so H(c) < log K when the codes' episodes differ in length, and
+    snippets two codes share (a common first move, a forced corridor) cost the rest: MI below
+    ``mutual_information_ceiling_nats`` is the posterior's error, the gap above it is the
+    rollouts'.
+    """
     if len(codes) == 0:
-        return information(np.zeros((0, n_codes)), codes, n_codes)
-    return information(posterior.log_probs(posterior.tokens(states, actions)), codes, n_codes)
+        return {"code_entropy_nats": 0.0, "mutual_information_ceiling_nats": 0.0}
+    _, snippet = np.unique(tokens.reshape(len(codes), -1), axis=0, return_inverse=True)
+    joint = np.zeros((snippet.max() + 1, codes.max() + 1))
+    np.add.at(joint, (snippet.ravel(), codes), 1.0)
+    joint /= len(codes)
+    p_code, p_snippet = joint.sum(axis=0), joint.sum(axis=1, keepdims=True)
+    entropy = float(-(p_code[p_code > 0] * np.log(p_code[p_code > 0])).sum())
+    nz = joint > 0
+    conditional = float(-(joint[nz] * np.log((joint / p_snippet)[nz])).sum())
+    return {"code_entropy_nats": entropy, "mutual_information_ceiling_nats": entropy - conditional}
 
 
 def information(log_q: np.ndarray, codes: np.ndarray, n_codes: int) -> dict[str, float]:

@@ -215,6 +215,8 @@ def grid_summary(training: GridTraining) -> dict:
         "posterior_accuracy": measures["posterior_accuracy"],
         "mutual_information_nats": measures["mutual_information_nats"],
         "mutual_information_max_nats": float(np.log(training.config.codes)),
+        "mutual_information_ceiling_nats": measures["mutual_information_ceiling_nats"],
+        "code_entropy_nats": measures["code_entropy_nats"],
         "code_goal_contingency": table.tolist(),
         "per_goal": [
             {

@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 
 from agents.episode import Episode
-from agents.metrics import information, snippets_of
+from agents.metrics import information, rollout_information, snippets_of
 from agents.params import TabularParams
 from agents.tabular import HierarchyRunner, TabularHierarchy, epsilon_greedy, sequential_rounds
 from envs.grid import BatchedGridMaze
@@ -65,6 +65,39 @@ def test_mutual_information_matches_the_analytic_value_and_is_signed():
     assert information(uniform, codes, k)["mutual_information_nats"] == pytest.approx(0.0)
     wrong = np.log(np.eye(k)[(codes + 1) % k] * 0.7 + 0.3 / k)  # worse than the prior
     assert information(wrong, codes, k)["mutual_information_nats"] < 0.0
+
+
+def test_the_rollouts_ceiling_is_the_plug_in_information_of_their_snippets():
+    def episode(code, states):
+        return Episode(
+            goal=code,
+            success=True,
+            length=len(states),
+            codes=[code] * len(states),
+            states=states,
+            actions=[0] * len(states),
+        )
+
+    def ceiling(episodes, window):
+        states, actions, codes = snippets_of(episodes, window)
+        return rollout_information(states * 4 + actions, codes)
+
+    same = ceiling([episode(0, [1, 2, 3]), episode(1, [1, 2, 3])], window=1)
+    assert same["code_entropy_nats"] == pytest.approx(np.log(2))
+    assert same["mutual_information_ceiling_nats"] == pytest.approx(0.0)
+    # lengths 1 and 3, nothing shared: I = H(c) = H(1/4, 3/4) < log 2
+    apart = ceiling([episode(0, [5]), episode(1, [1, 2, 3])], window=1)
+    h = -(0.25 * np.log(0.25) + 0.75 * np.log(0.75))
+    assert apart["mutual_information_ceiling_nats"] == pytest.approx(h)
+    # a shared first step: one of 4 snippets is a coin flip; a window of 2 cannot help it
+    fork = [episode(0, [1, 2]), episode(1, [1, 3])]
+    for window in (1, 2):
+        info = ceiling(fork, window)
+        assert info["mutual_information_ceiling_nats"] == pytest.approx(np.log(2) / 2)
+    # a shared middle entered from different cells: a window of 2 tells them apart
+    middle = [episode(0, [1, 7, 4]), episode(1, [2, 7, 5])]
+    assert ceiling(middle, 1)["mutual_information_ceiling_nats"] < np.log(2) - 0.1
+    assert ceiling(middle, 2)["mutual_information_ceiling_nats"] == pytest.approx(np.log(2))
 
 
 def test_snippets_align_each_step_with_its_last_l_moves():

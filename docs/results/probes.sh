@@ -15,8 +15,8 @@ probe() {  # name, seeds, then `ihrl train grid` arguments
   done
 }
 probe open_8goals_reselect 5 --config open_8goals --code-mode reselect
-probe four_rooms_4goals_window4 3 --config four_rooms_4goals --window 4
-probe four_rooms_8goals_window4 3 --config four_rooms_8goals --window 4
+probe four_rooms_4goals_beta0.01_window1 5 --config four_rooms_4goals --beta 0.01 --window 1
+probe four_rooms_8goals_beta0.01_window1 5 --config four_rooms_8goals --beta 0.01 --window 1
 probe nine_rooms_defaults 5 --maze nine_rooms --codes 8
 probe sixteen_rooms_defaults 5 --maze sixteen_rooms --codes 8
 python - "$out" <<'PY'
@@ -25,7 +25,7 @@ from pathlib import Path
 from experiments.rundir import write_json
 from experiments.stats import aggregate
 keys = ("train_win_rate", "single_code_share", "mutual_information_nats",
-        "mutual_information_max_nats", "env_steps")
+        "mutual_information_max_nats", "mutual_information_ceiling_nats", "env_steps")
 results = Path("docs/results/probes.json")
 out = json.loads(results.read_text()) if results.exists() else {}
 for probe in sorted(Path(sys.argv[1]).iterdir()):
@@ -33,9 +33,12 @@ for probe in sorted(Path(sys.argv[1]).iterdir()):
     out[probe.name] = {
         "runs": [{k: r[k] for k in keys} for r in runs],
         "train_win_rate": aggregate([r["train_win_rate"] for r in runs]),
-        "mi_over_log_k": aggregate(
-            [r["mutual_information_nats"] / r["mutual_information_max_nats"] for r in runs]
-        ),
+        **{
+            f"{name}_over_log_k": aggregate(
+                [r[f"mutual_information{key}_nats"] / r["mutual_information_max_nats"] for r in runs]
+            )
+            for name, key in (("mi", ""), ("mi_ceiling", "_ceiling"))
+        },
     }
 write_json(results, dict(sorted(out.items())))
 PY
