@@ -24,7 +24,6 @@ class Episode:
     codes: list[int] = field(default_factory=list)
     returns: dict[str, float] = field(default_factory=dict)  # per term of TERMS
     rewards: list[list[float]] = field(default_factory=list)  # per step, TERMS, as learned
-    rewards: list[list[float]] = field(default_factory=list)  # per step, TERMS, as learned
     states: list[int] = field(default_factory=list)
     actions: list[int] = field(default_factory=list)
     positions: list[np.ndarray] = field(default_factory=list)

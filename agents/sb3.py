@@ -20,6 +20,7 @@ import gymnasium as gym
 import numpy as np
 import torch
 from gymnasium import spaces
+from stable_baselines3 import HerReplayBuffer
 from stable_baselines3.common.base_class import BaseAlgorithm
 from stable_baselines3.common.buffers import DictReplayBuffer
 from stable_baselines3.common.callbacks import BaseCallback
@@ -59,6 +60,28 @@ class StandardizedInputs(CombinedExtractor):
         return super().forward(
             {k: self.inputs[k](v) if k in self.inputs else v for k, v in observations.items()}
         )
+
+
+class TerminalHerReplayBuffer(HerReplayBuffer):
+    """SB3's HER for worlds that end an episode on success (every :class:`MultiGoalEnv`): a
+    relabelled transition that reaches its new goal is terminal, as it would have been had
+    that goal been the episode's. SB3 keeps the stored done, which suits fixed-length tasks
+    but here bootstraps past the goal: a world where the agent can stay on the goal (a grid
+    corner, a mass hovering in the goal disc) then inflates Q towards r / (1 - gamma)."""
+
+    def _get_virtual_samples(self, batch_indices, env_indices, env=None):
+        samples = super()._get_virtual_samples(batch_indices, env_indices, env)
+        nxt = samples.next_observations
+        (reached,) = self.env.env_method(
+            "compute_terminated",
+            nxt["achieved_goal"].cpu().numpy(),
+            nxt["desired_goal"].cpu().numpy(),
+            None,
+            indices=[0],
+        )
+        reached = torch.as_tensor(np.asarray(reached), dtype=samples.dones.dtype)
+        dones = torch.maximum(samples.dones, reached.to(samples.dones.device).view(-1, 1))
+        return samples._replace(dones=dones)
 
 
 class CodeConditionedEnv(gym.Wrapper):
@@ -202,7 +225,8 @@ class IntrinsicReplayBuffer(DictReplayBuffer):
     ``future`` strategy with k = ratio / (1 - ratio)): a sampled transition of a finished
     episode takes a goal the episode reached at or after it, the code the master assigns to
     that goal from the episode's start, and the env reward recomputed for that goal; the
-    posterior term is then computed for the new code. Dones stay as stored, as in SB3's HER.
+    posterior term is then computed for the new code. A relabelled transition that reaches
+    its goal is terminal (see :class:`TerminalHerReplayBuffer`); others keep the stored done.
     """
 
     def __init__(
@@ -231,7 +255,14 @@ class IntrinsicReplayBuffer(DictReplayBuffer):
         self.relabel_ratio = relabel_ratio
         self._env_ids = np.arange(self.n_envs, dtype=np.float32)
         self.hierarchy: Hierarchy | None = None
-        self.compute_reward: Callable | None = None  # the world's, step cost included
+        self.compute_reward: Callable | None = None  # see use_world
+        self.compute_terminated: Callable | None = None
+
+    def use_world(self, world: gym.Env) -> None:
+        """Relabelled rewards and terminations from ``world`` (its training reward: step cost
+        and dense shaping included)."""
+        self.compute_reward = world.get_wrapper_attr("compute_reward")
+        self.compute_terminated = world.get_wrapper_attr("compute_terminated")
 
     def set_targets(self, goals: np.ndarray, is_success: Callable) -> None:
         """The training goals (as ``desired_goal`` vectors) a code-only worker relabels with;
@@ -287,10 +318,12 @@ class IntrinsicReplayBuffer(DictReplayBuffer):
         relabel &= self.ep_length[pos, e] > 0
         if h is not None and relabel.any():
             rows = np.flatnonzero(relabel)
-            rows, codes[rows], env_reward[rows], goals = self._hindsight(rows, pos[rows], e[rows])
+            rows, codes[rows], env_reward[rows], goals, reached = self._hindsight(
+                rows, pos[rows], e[rows]
+            )
             relabel[:] = False
             relabel[rows] = True
-            samples = self._with_codes(samples, codes, relabel, goals)
+            samples = self._with_codes(samples, codes, relabel, goals, rows, reached)
         reward = env_reward + self.planner_rewards[pos, e]
         if h is not None and h.params.beta != 0.0:
             reward = reward + h.params.beta * h.intrinsic_reward(self.snippets[pos, e], codes)
@@ -313,12 +346,15 @@ class IntrinsicReplayBuffer(DictReplayBuffer):
             rows, pos, e, target, first_obs = (v[keep] for v in (rows, pos, e, target, first_obs))
             goals = self.targets[target]
             codes = h.goal_codes(first_obs, self.targets)[np.arange(len(target)), target]
-        reward = self.compute_reward(self.next_achieved[pos, e], goals, None)
-        return rows, codes, np.asarray(reward, dtype=np.float64).reshape(-1), goals
+        achieved = self.next_achieved[pos, e]
+        reward = np.asarray(self.compute_reward(achieved, goals, None), dtype=np.float64)
+        reached = np.asarray(self.compute_terminated(achieved, goals, None), dtype=np.float32)
+        return rows, codes, reward.reshape(-1), goals, reached.reshape(-1)
 
-    def _with_codes(self, samples, codes: np.ndarray, relabel: np.ndarray, goals: np.ndarray):
-        """The samples with the (relabelled) codes in both observations, and the relabelled
-        goal where the worker sees one."""
+    def _with_codes(self, samples, codes, relabel, goals, rows, reached):
+        """The samples with the (relabelled) codes in both observations, the relabelled goal
+        where the worker sees one, and terminal where a relabelled transition reaches its
+        goal (as :class:`TerminalHerReplayBuffer`)."""
 
         def relabelled(obs: dict) -> dict:
             out = dict(obs)
@@ -331,9 +367,15 @@ class IntrinsicReplayBuffer(DictReplayBuffer):
                 out["desired_goal"] = goal
             return out
 
+        dones = samples.dones.clone()
+        hit = torch.as_tensor(reached, dtype=dones.dtype, device=dones.device)
+        dones[torch.as_tensor(rows, device=dones.device), 0] = torch.maximum(
+            dones[torch.as_tensor(rows, device=dones.device), 0], hit
+        )
         return samples._replace(
             observations=relabelled(samples.observations),
             next_observations=relabelled(samples.next_observations),
+            dones=dones,
         )
 
     def recent(self, n: int, batch: int, rng: np.random.Generator):

@@ -17,7 +17,7 @@ from typing import Any
 import numpy as np
 import torch
 from sb3_contrib import TQC
-from stable_baselines3 import DDPG, DQN, SAC, HerReplayBuffer
+from stable_baselines3 import DDPG, DQN, SAC
 from stable_baselines3.common.base_class import BaseAlgorithm
 from stable_baselines3.common.logger import configure
 from stable_baselines3.common.monitor import Monitor
@@ -32,6 +32,7 @@ from agents.sb3 import (
     HierarchyCallback,
     IntrinsicReplayBuffer,
     StandardizedInputs,
+    TerminalHerReplayBuffer,
     buffer_state,
     code_wrapper,
     find_wrapper,
@@ -105,7 +106,7 @@ def sb3_kwargs(
         )
     else:
         kwargs.update(
-            replay_buffer_class=HerReplayBuffer,
+            replay_buffer_class=TerminalHerReplayBuffer,
             # every world's compute_reward ignores info: no per-transition info copies
             replay_buffer_kwargs={"n_sampled_goal": c.her_goals, "copy_info_dict": False},
         )
@@ -166,7 +167,7 @@ class NeuralTraining:
             buffer = self.model.replay_buffer
             buffer.hierarchy = self.hierarchy
             world = find_wrapper(self.vec_env.envs[0], EpisodeLog).env  # step cost incl.
-            buffer.compute_reward = world.compute_reward
+            buffer.use_world(world)
             self.set_relabel_targets()
         self.eval_env = self._wrap(self._world(), explore=False)
 

@@ -69,7 +69,7 @@ def fill_buffer(
         relabel_ratio=relabel_ratio,
     )
     buffer.hierarchy = h
-    buffer.compute_reward = env.env.compute_reward
+    buffer.use_world(env.env)
     obs = vec.reset()
     for _ in range(n):
         action = np.array([vec.action_space.sample()])
@@ -237,6 +237,9 @@ def test_hindsight_with_a_goal_seeing_worker_relabels_with_any_point_reached_lat
         expected = float(world.compute_reward(buffer.next_achieved[row, 0], goal, None))
         assert reward == pytest.approx(expected + planner)
     assert (rewards == 1.0).any(), "the transition that reached its own future goal is rewarded"
+    # ...and terminal there, as the episode would have been with that goal; the others were
+    # truncated at 10 steps (no done)
+    np.testing.assert_array_equal(samples.dones.view(-1).numpy(), rewards == 1.0)
 
 
 def test_hindsight_of_a_code_only_worker_relabels_with_training_goals_reached_later():
@@ -365,3 +368,33 @@ def test_greedy_code_is_the_vote_of_a_goals_rows_when_exact_shares_split_them():
     greedy = [h.choose_code(rows[i], explore=False, rng=np.random.default_rng(0)) for i in rows]
     assert sorted(greedy) == [0, 1, 2, 3]
     assert greedy[0] == np.bincount(codes[:22]).argmax()
+
+
+def test_flat_her_ends_a_relabelled_transition_where_it_reaches_its_new_goal():
+    """SB3's HER keeps the stored done; on a grid, where an agent bumping into a corner stays
+    on it, that bootstraps a reached goal's value towards 1 / (1 - gamma) (the flat DQN + HER
+    baseline then unlearnt three of four corners)."""
+    from stable_baselines3 import DQN
+
+    from agents.sb3 import TerminalHerReplayBuffer
+
+    world = GridMaze("open", obs_mode="onehot", max_episode_steps=30)
+    model = DQN(
+        "MultiInputPolicy",
+        DummyVecEnv([lambda: world]),
+        learning_starts=10_000,  # collect only
+        replay_buffer_class=TerminalHerReplayBuffer,
+        replay_buffer_kwargs={"n_sampled_goal": 4, "copy_info_dict": False},
+        seed=0,
+    )
+    model.learn(600)
+    buffer = model.replay_buffer
+    rng = np.random.default_rng(0)
+    rows, envs = rng.integers(buffer.size(), size=512), np.zeros(512, dtype=np.int64)
+    keep = buffer.ep_length[rows, envs] > 0  # finished episodes, as HER samples them
+    samples = buffer._get_virtual_samples(rows[keep], envs[keep])
+    nxt = samples.next_observations
+    reached = world.is_success(nxt["achieved_goal"].numpy(), nxt["desired_goal"].numpy())
+    assert reached.sum() > 10
+    np.testing.assert_array_equal(samples.dones.view(-1).numpy().astype(bool), reached)
+    np.testing.assert_array_equal(samples.rewards.view(-1).numpy(), reached.astype(np.float32))
