@@ -59,13 +59,13 @@ def redefault(cls: type, name: str, default: Any) -> Any:
 class TabularParams(CoreParams):
     """The tabular hierarchy (the grid): Q tables for master and worker.
 
-    ``beta`` and ``window`` are higher than the neural defaults: at beta = 0.01 the posterior
-    term never outweighs a two-step detour, so codes whose shortest paths share a prefix stay
-    indistinguishable there, and a window of 1 cannot tell a shared corridor apart by where
-    it was entered (four rooms MI 0.82 -> 0.89 log K, measured)."""
+    A window of 4 by default: one (cell, move) cannot tell two codes' paths apart in a
+    corridor they share, the moves that led there can (nine rooms MI 0.70 -> 0.81 log K,
+    measured). The study configs raise beta to 0.1, where a detour that separates two codes'
+    paths pays; on 19 x 19 mazes and larger that stops workers short of goals behind shared
+    doors, so the default stays 0.01."""
 
     window: int = redefault(CoreParams, "window", 4)
-    beta: float = redefault(CoreParams, "beta", 0.1)
     gamma: float = param(0.95, "discount of worker and master", low=0.0, high=1.0, low_open=True)
     worker_lr: float = param(0.5, "worker Q-learning step size", low=0.0, high=1.0, low_open=True)
     master_lr: float = param(0.3, "master SMDP step size", low=0.0, high=1.0, low_open=True)

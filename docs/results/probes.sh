@@ -1,6 +1,7 @@
 #!/usr/bin/env bash
-# Single-setting probes quoted in the README, 3 seeds each (5 for re-select and the built-in
-# large mazes with the defaults), written to docs/results/probes.json. Run from the repository
+# Single-setting probes quoted in the README, 5 seeds each (the study mazes with the previous
+# grid defaults, re-select, the large built-in mazes with the defaults), written to
+# docs/results/probes.json. Run from the repository
 # root with the venv active:
 #   bash docs/results/probes.sh              # every probe
 #   bash docs/results/probes.sh NAME...      # only these; the file keeps the others' entries
@@ -17,6 +18,7 @@ probe() {  # name, seeds, then `ihrl train grid` arguments
 probe open_8goals_reselect 5 --config open_8goals --code-mode reselect
 probe four_rooms_4goals_beta0.01_window1 5 --config four_rooms_4goals --beta 0.01 --window 1
 probe four_rooms_8goals_beta0.01_window1 5 --config four_rooms_8goals --beta 0.01 --window 1
+probe four_rooms_4goals_beta0.01 5 --config four_rooms_4goals --beta 0.01
 probe nine_rooms_defaults 5 --maze nine_rooms --codes 8
 probe sixteen_rooms_defaults 5 --maze sixteen_rooms --codes 8
 python - "$out" <<'PY'
