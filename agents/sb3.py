@@ -367,11 +367,9 @@ class IntrinsicReplayBuffer(DictReplayBuffer):
                 out["desired_goal"] = goal
             return out
 
-        dones = samples.dones.clone()
+        dones, idx = samples.dones.clone(), torch.as_tensor(rows, device=samples.dones.device)
         hit = torch.as_tensor(reached, dtype=dones.dtype, device=dones.device)
-        dones[torch.as_tensor(rows, device=dones.device), 0] = torch.maximum(
-            dones[torch.as_tensor(rows, device=dones.device), 0], hit
-        )
+        dones[idx, 0] = torch.maximum(dones[idx, 0], hit)
         return samples._replace(
             observations=relabelled(samples.observations),
             next_observations=relabelled(samples.next_observations),
