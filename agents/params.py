@@ -60,7 +60,7 @@ class TabularParams(CoreParams):
     """The tabular hierarchy (the grid): Q tables for master and worker.
 
     A window of 4 by default: one (cell, move) cannot tell two codes' paths apart in a
-    corridor they share, the moves that led there can (nine rooms MI 0.70 -> 0.81 log K,
+    corridor they share, the moves that led there can (nine rooms MI 0.72 -> 0.78 log K,
     measured). The study configs raise beta to 0.1, where a detour that separates two codes'
     paths pays; on 19 x 19 mazes and larger that stops workers short of goals behind shared
     doors, so the default stays 0.01."""
