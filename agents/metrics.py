@@ -52,10 +52,16 @@ def rollout_information(tokens: np.ndarray, codes: np.ndarray) -> dict[str, floa
     np.add.at(joint, (snippet.ravel(), codes), 1.0)
     joint /= len(codes)
     p_code, p_snippet = joint.sum(axis=0), joint.sum(axis=1, keepdims=True)
-    entropy = float(-(p_code[p_code > 0] * np.log(p_code[p_code > 0])).sum())
+    entropy = entropy_of(p_code)
     nz = joint > 0
     conditional = float(-(joint[nz] * np.log((joint / p_snippet)[nz])).sum())
     return {"code_entropy_nats": entropy, "mutual_information_ceiling_nats": entropy - conditional}
+
+
+def entropy_of(p: np.ndarray) -> float:
+    """H(p) in nats of a probability vector (0 log 0 = 0)."""
+    p = p[p > 0]
+    return float(-(p * np.log(p)).sum())
 
 
 def information(log_q: np.ndarray, codes: np.ndarray, n_codes: int) -> dict[str, float]:
@@ -63,8 +69,7 @@ def information(log_q: np.ndarray, codes: np.ndarray, n_codes: int) -> dict[str,
     if len(codes) == 0:
         return {"posterior_accuracy": 0.0, "mutual_information_nats": 0.0}
     accuracy = float((log_q.argmax(axis=1) == codes).mean())
-    freq = np.bincount(codes, minlength=n_codes) / len(codes)
-    entropy = float(-(freq[freq > 0] * np.log(freq[freq > 0])).sum())
+    entropy = entropy_of(np.bincount(codes, minlength=n_codes) / len(codes))
     cross_entropy = float(-log_q[np.arange(len(codes)), codes].mean())
     # signed: below 0 the posterior is worse than the code marginal (H(c) - CE < 0)
     return {"posterior_accuracy": accuracy, "mutual_information_nats": entropy - cross_entropy}
