@@ -14,7 +14,7 @@ import torch
 from gymnasium import spaces
 from torch import nn
 
-from agents.assignment import balanced_assignment, equipartition_codes
+from agents.assignment import equipartition_codes
 from agents.inputs import InputStats, standardizer
 from agents.params import NeuralParams, PosteriorArch
 from agents.posterior import CodePosterior
@@ -145,7 +145,6 @@ class Hierarchy:
         self.master_opt = torch.optim.Adam(self.master.parameters(), lr=params.master_lr)
         self.posterior_opt = torch.optim.Adam(self.posterior.parameters(), lr=params.posterior_lr)
         self.master_eps = params.master_eps_start
-        self.temperature = params.assign_temperature
         self.segments: deque[tuple] = deque(maxlen=params.master_capacity)
         self.decisions: deque[np.ndarray] = deque(maxlen=params.assign_window)
 
@@ -160,39 +159,34 @@ class Hierarchy:
         return torch.as_tensor(x, dtype=dtype, device=self.device)
 
     def choose_code(self, x: np.ndarray, explore: bool, rng: np.random.Generator) -> int:
-        """The code for master input ``x``. Sinkhorn: exploring, a code sampled from the
-        balanced assignment of ``x`` among the recent training decisions; greedy, the code
-        most of its nearest recent decisions get in the best assignment of those decisions
-        that gives no code more than its share, so the master cannot send two goals to one
-        code even where its values do not tell codes apart (a goal-seeing worker), and rows
-        of one goal that the exact shares split still vote for one code (an unseen goal
-        inherits the code of the decisions nearest to it). Epsilon: the greedy code. Exploring, a
-        uniform code with prob. ``master_eps`` first. ``rng`` is the env's own seeded RNG, so
-        an episode replays exactly from its reset seed."""
-        p = self.params
+        """The code for master input ``x``: exploring, a uniform code with prob.
+        ``master_eps``, else (and always when greedy) :meth:`codes_for`. Training episodes
+        thus follow exactly the codes evaluation will, and the posterior learns the mapping
+        that is evaluated. ``rng`` is the env's own seeded RNG, so an episode replays exactly
+        from its reset seed."""
         if explore:
             self.decisions.append(x)
             if rng.random() < self.master_eps:
-                return int(rng.integers(p.codes))
-        if p.master_assign == "epsilon" or not self.decisions:
-            return int(self.values(x[None])[0].argmax())
-        if not explore:
-            context = np.stack(self.decisions)
-            codes = equipartition_codes(self.values(context))
-            distance = ((context - x) ** 2).sum(axis=1)
-            k = max(1, len(context) // 8)
-            nearest = distance <= np.partition(distance, k - 1)[k - 1]  # ties included
-            return int(np.bincount(codes[nearest], minlength=p.codes).argmax())
-        probs = balanced_assignment(self.values(np.stack(self.decisions)), self.temperature)
-        return int(rng.choice(p.codes, p=probs[-1] / probs[-1].sum()))
+                return int(rng.integers(self.params.codes))
+        return int(self.codes_for(x[None])[0])
 
-    def assign_codes(self, x: np.ndarray) -> np.ndarray:
-        """Codes for a batch of master inputs (hindsight relabelling): the balanced
-        assignment's most likely code per row (sinkhorn), else the greedy code."""
-        values = self.values(x)
-        if self.params.master_assign == "sinkhorn" and len(x) > 1:
-            values = balanced_assignment(values, self.temperature)
-        return values.argmax(axis=1)
+    def codes_for(self, x: np.ndarray) -> np.ndarray:
+        """(B, D) master inputs -> (B,) codes, the one rule for acting, evaluating and
+        hindsight. Equipartition: the code most of a row's nearest recent training decisions
+        get in the best assignment of those decisions that gives no code more than its share,
+        so the master cannot send two goals to one code even where its values do not tell
+        codes apart (a goal-seeing worker), rows of one goal that the exact shares split
+        still vote for one code, and an unseen goal inherits the code of the decisions
+        nearest to it. Greedy: each row's best code."""
+        if self.params.master_assign == "greedy" or not self.decisions:
+            return self.values(x).argmax(axis=1)
+        context = np.stack(self.decisions)
+        assigned = equipartition_codes(self.values(context))
+        distance = ((x[:, None, :] - context[None, :, :]) ** 2).sum(axis=2)
+        k = max(1, len(context) // 8)
+        kth = np.partition(distance, k - 1, axis=1)[:, k - 1 : k]
+        votes = (distance <= kth).astype(np.float64) @ np.eye(self.params.codes)[assigned]
+        return votes.argmax(axis=1)  # ties included in the vote; a tied vote takes the lower
 
     def start_inputs(self, observations: np.ndarray, goals: np.ndarray) -> np.ndarray:
         """Batched :func:`master_input` at an episode's start (no code followed yet)."""
@@ -201,16 +195,13 @@ class Hierarchy:
         return np.concatenate([observations, goals, held], axis=1)
 
     def goal_codes(self, observations: np.ndarray, goals: np.ndarray) -> np.ndarray:
-        """(n, G) codes the master assigns to each of ``goals`` (G, D) from each of
-        ``observations`` (n, d) at an episode's start: balanced over the G goals (sinkhorn)."""
+        """(n, G) codes the master gives each of ``goals`` (G, D) from each of
+        ``observations`` (n, d) at an episode's start."""
         n, g = len(observations), len(goals)
         if n == 0:
             return np.zeros((0, g), dtype=np.int64)
         x = self.start_inputs(np.repeat(observations, g, 0), np.tile(goals, (n, 1)))
-        values = self.values(x).reshape(n, g, -1)
-        if self.params.master_assign == "sinkhorn" and g > 1:
-            values = balanced_assignment(values, self.temperature)
-        return values.argmax(axis=-1)
+        return self.codes_for(x).reshape(n, g)
 
     def intrinsic_reward(self, snippets: np.ndarray, codes: np.ndarray) -> np.ndarray:
         """Posterior term log q(c|xi) - log p(c), batched, bounded as on the grid."""
@@ -248,13 +239,10 @@ class Hierarchy:
         return loss
 
     def set_progress(self, fraction: float) -> None:
-        """Decay the master's exploration and assignment temperature with the share of
-        training done."""
+        """Decay the master's exploration with the share of training done."""
         p = self.params
         frac = min(1.0, fraction / max(p.master_eps_fraction, 1e-9))
         self.master_eps = p.master_eps_start + frac * (p.master_eps_end - p.master_eps_start)
-        start, end = p.assign_temperature, p.assign_temperature_end
-        self.temperature = start + frac * (end - start)
 
     def state(self) -> dict:
         return {
@@ -266,7 +254,6 @@ class Hierarchy:
             "decisions": list(self.decisions),
             "rng": self.rng.bit_generator.state,
             "master_eps": self.master_eps,
-            "temperature": self.temperature,
         }
 
     def load_state(self, state: dict) -> None:
@@ -278,5 +265,3 @@ class Hierarchy:
         self.decisions.extend(state["decisions"])
         self.rng.bit_generator.state = state["rng"]
         self.master_eps = state["master_eps"]
-        # a checkpoint from before the decay existed ran at the start temperature throughout
-        self.temperature = state.get("temperature", self.params.assign_temperature)

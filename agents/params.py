@@ -13,8 +13,7 @@ from dataclasses import dataclass
 from typing import Any, Literal
 
 CodeMode = Literal["fixed", "reselect"]
-MasterAssign = Literal["sinkhorn", "epsilon"]
-TabularAssign = Literal["equipartition", "greedy"]
+MasterAssign = Literal["equipartition", "greedy"]
 PosteriorArch = Literal["mlp", "conv", "gru"]
 
 
@@ -80,7 +79,7 @@ class TabularParams(CoreParams):
     worker_init: float = param(
         1.0, "initial worker values; optimistic so a fresh code explores systematically"
     )
-    master_assign: TabularAssign = param(
+    master_assign: MasterAssign = param(
         "equipartition",
         "equipartition: the master's codes for the training goals at a decision are the best "
         "assignment giving no code more than its share (its values decide which); greedy: "
@@ -131,28 +130,14 @@ class NeuralParams(CoreParams):
         low_open=True,
     )
     master_assign: MasterAssign = param(
-        "sinkhorn",
-        "how the exploring master picks codes beyond its epsilon: sinkhorn samples a balanced "
-        "assignment of its recent decisions to codes (no two goals collapse on one code); "
-        "epsilon: its greedy code",
+        "equipartition",
+        "the master's code beyond its epsilon, acting, evaluating and in hindsight: "
+        "equipartition takes the code its nearest recent decisions get in the best assignment "
+        "of those decisions giving no code more than its share (no two goals collapse on one "
+        "code); greedy: its best code",
     )
     assign_window: int = param(
-        64, "recent master decisions the balanced assignment spreads over the codes", low=1
-    )
-    assign_temperature: float = param(
-        0.5,
-        "temperature of the balanced assignment over batch-standardised master values",
-        low=0.0,
-        high=100.0,
-        low_open=True,
-    )
-    assign_temperature_end: float = param(
-        0.5,
-        "the temperature after the decay (with master exploration's schedule); lower makes late "
-        "training episodes keep each goal's code, so the posterior learns one code per goal",
-        low=0.0,
-        high=100.0,
-        low_open=True,
+        64, "recent master decisions the equipartition spreads over the codes", low=1
     )
     worker_hindsight: bool = param(
         True,

@@ -339,7 +339,7 @@ class IntrinsicReplayBuffer(DictReplayBuffer):
         if h.params.worker_goal:  # any point reached later: HER's future strategy
             offset = np.random.randint((pos - start) % self.buffer_size, length)
             goals = self.next_achieved[(start + offset) % self.buffer_size, e].astype(np.float64)
-            codes = h.assign_codes(h.start_inputs(first_obs, goals))
+            codes = h.codes_for(h.start_inputs(first_obs, goals))
         else:  # a training goal reached later, with the master's code for it
             target = self.reached[pos, e]
             keep = target >= 0

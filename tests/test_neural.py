@@ -8,7 +8,7 @@ import torch
 from gymnasium.utils.env_checker import check_env
 from stable_baselines3.common.vec_env import DummyVecEnv
 
-from agents.assignment import balanced_assignment, equipartition_codes
+from agents.assignment import equipartition_codes
 from agents.neural import FeaturePosterior, Hierarchy, NeuralParams
 from agents.rewards import posterior_reward
 from agents.sb3 import CodeConditionedEnv, IntrinsicReplayBuffer
@@ -124,15 +124,6 @@ def test_posterior_learns_to_tell_two_codes_apart(arch):
     assert accuracy > 0.95
 
 
-def test_balanced_assignment_gives_every_code_an_equal_share():
-    rng = np.random.default_rng(0)
-    values = rng.normal(size=(12, 4)) * 50.0 - 200.0  # any reward scale
-    values[:, 0] += 500.0  # every input prefers code 0: a collapsed master
-    p = balanced_assignment(values, temperature=0.5, iterations=50)
-    np.testing.assert_allclose(p.sum(axis=1), 1.0, atol=1e-9)
-    np.testing.assert_allclose(p.sum(axis=0), 12 / 4, atol=1e-6)
-
-
 def collapsed_master(h: Hierarchy) -> None:
     """Make the master's last layer prefer code 0 for every input, by a wide margin."""
     with torch.no_grad():
@@ -141,14 +132,14 @@ def collapsed_master(h: Hierarchy) -> None:
         last.bias.copy_(torch.tensor([10.0, 0.0, 0.0, 0.0]))
 
 
-def test_sinkhorn_master_keeps_every_code_in_use_where_the_greedy_one_collapses():
-    """Four arena goals, a master whose values pick code 0 for all of them: epsilon-greedy at
-    epsilon 0 sends every goal to code 0; the balanced assignment still uses every code, and
-    differently for different goals."""
+def test_equipartition_master_keeps_every_code_in_use_where_the_greedy_one_collapses():
+    """Four arena goals, a master whose values pick code 0 for all of them: the greedy
+    master at epsilon 0 sends every goal to code 0; the equipartition master uses every code,
+    and differently for different goals."""
     world = PointArena()
     goals = world.goals[::2]
     used = {}
-    for assign in ("epsilon", "sinkhorn"):
+    for assign in ("greedy", "equipartition"):
         h = Hierarchy(world, NeuralParams(codes=4, master_assign=assign), seed=0)
         h.master_eps = 0.0
         with torch.no_grad():  # values differ per goal only slightly: still collapsed on 0
@@ -160,48 +151,36 @@ def test_sinkhorn_master_keeps_every_code_in_use_where_the_greedy_one_collapses(
             env.reset(seed=i, options={"goal": goals[i % 4]})
             picks.append(env._code)
         used[assign] = set(picks)
-    assert used["epsilon"] == {0}
-    assert used["sinkhorn"] == {0, 1, 2, 3}
+    assert used["greedy"] == {0}
+    assert used["equipartition"] == {0, 1, 2, 3}
 
 
-def test_assignment_temperature_decays_with_master_exploration_and_sharpens_the_codes():
-    """assign_temperature_end: the temperature follows master exploration's schedule (and
-    resumes with it); at the low end, a goal's exploring codes concentrate on its best one."""
+def test_exploring_master_follows_the_codes_evaluation_and_hindsight_give():
+    """At epsilon 0 a training episode takes exactly the code evaluation gives its goal, and
+    hindsight relabels a goal with that code too: the posterior learns the mapping that is
+    evaluated (a soft training assignment taught it another: MI below 0 with a bijection)."""
     world = PointArena()
     goals = world.goals[::2]
-    params = NeuralParams(codes=4, assign_temperature=0.5, assign_temperature_end=0.02)
-    h = Hierarchy(world, params, seed=0)
-    h.set_progress(0.0)
-    assert h.temperature == 0.5
-    h.set_progress(params.master_eps_fraction / 2)
-    assert h.temperature == pytest.approx(0.26)
-    h.set_progress(1.0)
-    assert h.temperature == pytest.approx(0.02)
-    again = Hierarchy(world, params, seed=0)
-    again.load_state(h.state())
-    assert again.temperature == h.temperature
-    # a master that prefers code i for goal i, its values noisy as a learning network's
-    noise = np.random.default_rng(0)
-    obs_dim = world.observation_space["observation"].shape[0]
+    h = Hierarchy(world, NeuralParams(codes=4), seed=0)
+    with torch.no_grad():  # collapsed on code 0, as a young network's values can be
+        h.master.net[-1].weight.mul_(0.01)
+        h.master.net[-1].bias.copy_(torch.tensor([1.0, 0.0, 0.0, 0.0]))
+    h.master_eps = 0.0
+    train, greedy = CodeConditionedEnv(world, h), CodeConditionedEnv(world, h, explore=False)
     targets = np.stack([world.goal_vector(g) for g in goals])
-
-    def values(x):
-        goal = x[:, obs_dim : obs_dim + targets.shape[1]]
-        nearest = ((goal[:, None] - targets[None]) ** 2).sum(-1).argmin(1)
-        return np.eye(4)[nearest] + noise.normal(scale=0.25, size=(len(x), 4))
-
-    h.values = values
-    spread = {}
-    for progress in (0.0, 1.0):
-        h.set_progress(progress)
-        h.master_eps = 0.0
-        env = CodeConditionedEnv(world, h)
-        picks = {i: [] for i in range(4)}
-        for i in range(200):
-            env.reset(seed=i, options={"goal": goals[i % 4]})
-            picks[i % 4].append(env._code)
-        spread[progress] = np.mean([np.mean(np.array(c) == i) for i, c in picks.items()])
-    assert spread[1.0] > 0.95 and spread[0.0] < 0.9  # late: each goal keeps its own code
+    for i in range(128):
+        goal = goals[i % 4]
+        obs, _ = greedy.reset(seed=i, options={"goal": goal})
+        evaluated = greedy._code
+        relabelled = h.goal_codes(obs["observation"][None], targets)[0, i % 4]
+        train.reset(seed=i, options={"goal": goal})
+        if i >= 64:  # the decision window is full
+            assert train._code == evaluated == relabelled
+    codes = []
+    for goal in goals:
+        greedy.reset(seed=0, options={"goal": goal})
+        codes.append(greedy._code)
+    assert sorted(codes) == [0, 1, 2, 3]
 
 
 def test_greedy_master_is_unchanged_by_the_assignment_rule():
@@ -214,7 +193,7 @@ def test_greedy_master_is_unchanged_by_the_assignment_rule():
 def test_hindsight_with_a_goal_seeing_worker_relabels_with_any_point_reached_later():
     """Every sampled transition of a finished episode (ratio 1) gets a goal the episode
     reached at or after it, the master's code for that goal and its env reward."""
-    world, h = arena_hierarchy(codes=4, beta=0.0, master_assign="epsilon", worker_goal=True)
+    world, h = arena_hierarchy(codes=4, beta=0.0, master_assign="greedy", worker_goal=True)
     world.max_episode_steps = 10
     env = CodeConditionedEnv(world, h)
     buffer = fill_buffer(h, env, 40, relabel_ratio=1.0)  # 4 finished episodes of 10
@@ -324,7 +303,7 @@ def test_equipartition_gives_each_code_its_share_at_the_best_total_value():
     assert total == 5 + 5 + 4.0 + 4.5  # the two that lose least by moving take code 1
 
 
-def test_greedy_sinkhorn_master_sends_distinct_goals_to_distinct_codes():
+def test_greedy_equipartition_master_sends_distinct_goals_to_distinct_codes():
     """Four goals, a master whose values prefer code 0 for all of them: after training
     decisions, the greedy codes of the four goals are four different codes."""
     world = PointArena()
