@@ -2,7 +2,7 @@ import json
 
 import numpy as np
 
-from envs.maze import load_maze
+from envs.maze import MazeSpec, load_maze
 from experiments.cli import main
 from uvfa.factorization import fit_uvfa, leave_one_goal_out, masked_als, seeded_q, steps_to_go
 
@@ -158,3 +158,26 @@ def test_landmark_bound_is_exact_behind_a_landmark_and_follows_the_walls():
             s = spec.transitions[s, int(np.argmax(q[s]))]
             steps += 1
         assert s == goal
+
+
+def test_successor_walk_reaches_every_goal_and_uses_only_observed_moves():
+    """Four rooms, every cell a goal: the greedy walk on the random walk's successor values
+    reaches it from every state, never in fewer steps than the shortest path (and in exactly
+    as many along a corridor); seeded as values, a greedy agent follows it. A move never
+    observed is never taken, and a state the observed moves cut off is predicted unreachable."""
+    from uvfa.factorization import greedy_reach, successor_steps
+
+    spec = load_maze("four_rooms")
+    goals = np.arange(spec.n_states)
+    steps = successor_steps(spec.transitions, goals)
+    true = spec.distances.astype(float)
+    assert (steps >= true).all() and np.abs(steps - true).mean() < 0.5
+    assert all(greedy_reach(steps[:, g], g, spec.transitions).all() for g in goals)
+    corridor = MazeSpec.from_text("#######\n#S....#\n#######")
+    np.testing.assert_array_equal(
+        successor_steps(corridor.transitions, np.arange(5)), corridor.distances
+    )
+    seen = corridor.transitions.copy()
+    seen[2] = -1  # nothing observed from the middle cell: it is a dead end
+    walk = successor_steps(seen, np.array([4]))[:, 0]
+    assert walk[3] == 1 and walk[2] == 2 * 5 and walk[0] == walk[1] == 2 * 5

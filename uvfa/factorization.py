@@ -15,6 +15,12 @@
    cells the landmarks cannot tell from the goal are no resting place). It follows the walls
    wherever the landmarks do; the leave-one-goal-out error decides between it and the
    bilinear map.
+   A third needs the observed moves (which the seeding in 4 uses anyway): the successor
+   representation M(s, g) of a uniformly random walk over them (Dayan 1993), the value table
+   of *every* goal under the exploration policy, so every goal cell has a column that knows
+   the walls. A greedy walk on M reaches its goal from every connected state (see
+   :func:`successor_values`), which no bound from a few landmarks can promise; its length is
+   the predicted steps-to-go.
 4. Predict d(s, g') for an unseen goal; seed Q(s, a) through the observed transitions.
 """
 
@@ -81,11 +87,48 @@ class UVFAModel:
     rank_errors: dict
     reconstruction_mae: float  # completed table vs observed entries, training goals
     loo_goal_mae: float  # leave-one-training-goal-out prediction error
+    transitions: np.ndarray | None = None  # (S, A) observed moves, -1 unseen
 
     def predict(self, goal_ids: np.ndarray) -> np.ndarray:
         if self.feature_set == "landmarks":
             return landmark_bound(self.completed, goal_ids, self.cells)
+        if self.feature_set == "successor":
+            return successor_steps(self.transitions, goal_ids)
         return self.state_features @ self.weights @ self.state_features[goal_ids].T
+
+
+def successor_values(transitions: np.ndarray, goal_ids: np.ndarray) -> np.ndarray:
+    """(S, len(goal_ids)) M(s, g) = sum_t gamma^t P(s_t = g | s_0 = s) for a uniformly random
+    walk over the observed moves (an unseen move stays), gamma = 1 - 1/S so it decays over
+    the maze's size rather than a few cells. Away from g, M(s, g) is gamma times an average
+    of M over s's moves, so less than its best move's: a greedy walk on M strictly climbs and
+    reaches g from every state the observed moves connect to it."""
+    n, n_actions = transitions.shape
+    nxt = np.where(transitions >= 0, transitions, np.arange(n)[:, None])
+    walk = np.zeros((n, n))
+    np.add.at(walk, (np.repeat(np.arange(n), n_actions), nxt.ravel()), 1.0 / n_actions)
+    gamma = 1.0 - 1.0 / n
+    return np.linalg.solve(np.eye(n) - gamma * walk, np.eye(n)[:, goal_ids])
+
+
+def successor_steps(transitions: np.ndarray, goal_ids: np.ndarray) -> np.ndarray:
+    """(S, len(goal_ids)) the length of the greedy walk on the successor values from each
+    state to the goal (twice the state count where the observed moves do not connect them).
+    Seeded as values, these lengths are the walk's own (V(s) = gamma V(next)), so the
+    adaptation's first updates have nothing to correct along it; a greedy walk on them moves
+    to a neighbour with a shorter walk, so it reaches the goal too."""
+    m = successor_values(transitions, goal_ids)  # (S, U)
+    n = len(transitions)
+    nxt = np.where(transitions >= 0, transitions, np.arange(n)[:, None])  # (S, A)
+    cols = np.arange(len(goal_ids))
+    step = nxt[np.arange(n)[:, None], m[nxt].argmax(axis=1)]  # (S, U) the greedy move's state
+    steps = np.full(m.shape, 2.0 * n)
+    for s in np.argsort(-m, axis=0, kind="stable"):  # every column from its goal outwards
+        at_goal = s == goal_ids
+        after = step[s, cols]
+        climbs = m[after, cols] > m[s, cols]
+        steps[s, cols] = np.where(at_goal, 0.0, np.where(climbs, 1.0 + steps[after, cols], 2.0 * n))
+    return np.minimum(steps, 2.0 * n)
 
 
 def landmark_bound(completed: np.ndarray, goal_ids: np.ndarray, cells: np.ndarray) -> np.ndarray:
@@ -147,7 +190,8 @@ def fit_uvfa(
     state's (row, col). The prediction is chosen by leave-one-training-goal-out, each fold with
     its own factorisation: with ``transitions`` (S, A) first by how often a greedy walk on the
     seeded values reaches the left-out goal from the states that reached it (what zero-shot
-    success needs), then by the error in steps."""
+    success needs), then preferring the successor walk (its reach is proven for every goal),
+    then by the error in steps."""
     cells = np.asarray(cells, dtype=float)
     coords = cells / max(cells.max(), 1.0)
     max_rank = min(len(goal_ids), 8)
@@ -176,14 +220,23 @@ def fit_uvfa(
     def landmarks(j, _phi, completed, _keep):
         return landmark_bound(completed, goal_ids[j : j + 1], cells)[:, 0]
 
+    def successor(j, _phi, _completed, _keep):  # no training column used: nothing to leak
+        return successor_steps(transitions, goal_ids[j : j + 1])[:, 0]
+
     candidates = {(f, r): bilinear(f, r) for f in FEATURE_SETS for r in RIDGES}
     if len(goal_ids) > 1:
         candidates["landmarks", 0.0] = landmarks
+        if transitions is not None:
+            candidates["successor", 0.0] = successor
     scores = {key: loo_error(predict) for key, predict in candidates.items()}
-    (feature_set, ridge), (_, score) = min(scores.items(), key=lambda item: item[1])
-    h = _features(
-        u * np.linalg.norm(v, axis=0), coords, feature_set.replace("landmarks", "embedding")
-    )
+
+    def preference(item):  # most left-out goals reached; then the successor walk, whose reach is
+        (kind, _), (minus_reach, error) = item  # proven for every goal, not only those left out
+        return minus_reach, kind != "successor", error
+
+    (feature_set, ridge), (_, score) = min(scores.items(), key=preference)
+    bilinear_set = feature_set if feature_set in FEATURE_SETS else "embedding"
+    h = _features(u * np.linalg.norm(v, axis=0), coords, bilinear_set)
     weights = _fit_bilinear(h, goal_ids, distances, mask, ridge)
     return UVFAModel(
         h,
@@ -196,6 +249,7 @@ def fit_uvfa(
         rank_errors,
         reconstruction,
         score,
+        transitions,
     )
 
 

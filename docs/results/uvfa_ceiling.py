@@ -20,7 +20,7 @@ from envs.maze import load_maze
 from experiments.config import build_config
 from experiments.rundir import write_json
 from experiments.settings import GridConfig, config_path
-from uvfa.factorization import fit_uvfa, greedy_reach, landmark_bound
+from uvfa.factorization import fit_uvfa, greedy_reach, landmark_bound, successor_steps
 
 CONFIGS = ("open_4goals", "four_rooms_4goals", "open_8goals", "four_rooms_8goals")
 
@@ -45,6 +45,7 @@ def ceiling(name: str) -> dict:
         "landmark_bound": landmark_bound(columns, unseen, cells),
         "through_a_landmark": through,
         "grid_distance": np.abs(cells[:, None, :] - cells[unseen][None, :, :]).sum(axis=-1),
+        "successor_walk": successor_steps(spec.transitions, unseen),
     }
     model = fit_uvfa(columns, np.ones_like(columns, dtype=bool), goals, cells, 0, spec.transitions)
     predictors[f"fit_uvfa ({model.feature_set})"] = model.predict(unseen)
