@@ -155,12 +155,12 @@ class CodeConditionedEnv(gym.Wrapper):
         window = np.empty_like(self._window)
         window[:-1] = self._window[1:]
         token, g = window[-1], self._goal_dim
-        token[:g] = np.ravel(self._obs["achieved_goal"])
+        token[:g] = self._obs["achieved_goal"]
         if self._discrete:
             token[g:-1] = 0.0
             token[g + int(action)] = 1.0
         else:
-            token[g:-1] = np.ravel(action)
+            token[g:-1] = action
         token[-1] = 1.0
         return window
 
@@ -276,11 +276,10 @@ class IntrinsicReplayBuffer(DictReplayBuffer):
             return
         rows = np.arange(start, start + length) % self.buffer_size
         hits = self.target_success(self.next_achieved[rows, e][:, None, :], self.targets[None])
-        upcoming = -1
-        for t in range(length - 1, -1, -1):
-            if hits[t].any():
-                upcoming = int(np.argmax(hits[t]))
-            self.reached[rows[t], e] = upcoming
+        hit_steps = np.where(hits.any(axis=1), np.arange(length), length)
+        next_hit = np.minimum.accumulate(hit_steps[::-1])[::-1]  # first hit at or after t
+        goal = np.argmax(hits[np.minimum(next_hit, length - 1)], axis=1)
+        self.reached[rows, e] = np.where(next_hit < length, goal, -1)
 
     def add(self, obs, next_obs, action, reward, done, infos) -> None:
         """Also: the worker bootstraps under the code that acted (each code's worker is its
