@@ -1,0 +1,38 @@
+#!/usr/bin/env bash
+# UVFA zero-shot on mazes that are no built-in (docs/results/mazes/), as a new user would give
+# them: `ihrl generalize grid --maze FILE --train-goals ... --codes N`, 4 and 8 training goals,
+# 5 seeds, method ihrl_uvfa; written to docs/results/uvfa_mazes.json. Run from the repository
+# root with the venv active:
+#   bash docs/results/uvfa_mazes.sh
+set -euo pipefail
+out=$(mktemp -d)
+study() {  # name, maze file, then the training goals
+  local name=$1 maze=$2; shift 2
+  for s in 0 1 2 3 4; do
+    ihrl generalize grid --maze "$maze" --train-goals "$@" --codes $# --seed "$s" \
+      --methods ihrl_uvfa --out "$out/$name/seed$s" --no-progress > /dev/null
+  done
+}
+study winding_4goals docs/results/mazes/winding.txt 1,13 13,13 9,1 5,9
+study winding_8goals docs/results/mazes/winding.txt 1,13 13,13 9,1 5,9 13,1 3,3 11,7 7,12
+study two_rooms_4goals docs/results/mazes/two_rooms.txt 1,11 9,1 9,11 4,8
+study two_rooms_8goals docs/results/mazes/two_rooms.txt 1,11 9,1 9,11 4,8 2,3 7,4 6,10 3,9
+python - "$out" <<'PY'
+import json, sys
+from pathlib import Path
+from experiments.rundir import write_json
+from experiments.stats import aggregate
+out = {}
+for study in sorted(Path(sys.argv[1]).iterdir()):
+    runs = [json.loads((d / "generalization.json").read_text()) for d in sorted(study.iterdir())]
+    uvfa = [r["methods"]["ihrl_uvfa"] for r in runs]
+    out[study.name] = {
+        "n_unseen_goals": runs[0]["n_unseen_goals"],
+        "feature_sets": [r["uvfa"]["feature_set"] for r in runs],
+        "heldout_goal_mae_steps": aggregate([r["uvfa"]["heldout_goal_mae_steps"] for r in runs]),
+        **{k: aggregate([m[k] for m in uvfa]) for k in
+           ("zero_shot_win_rate", "median_episodes_to_solve", "final_win_rate")},
+    }
+write_json(Path("docs/results/uvfa_mazes.json"), out)
+PY
+rm -rf "$out"
