@@ -173,20 +173,23 @@ class Hierarchy:
     def codes_for(self, x: np.ndarray) -> np.ndarray:
         """(B, D) master inputs -> (B,) codes, the one rule for acting, evaluating and
         hindsight. Equipartition: the code most of a row's nearest recent training decisions
-        get in the best assignment of those decisions that gives no code more than its share,
-        so the master cannot send two goals to one code even where its values do not tell
-        codes apart (a goal-seeing worker), rows of one goal that the exact shares split
-        still vote for one code, and an unseen goal inherits the code of the decisions
-        nearest to it. Greedy: each row's best code."""
+        (one code's share of them, the older first among equally near) get in the best
+        assignment of those decisions that gives no code more than its share, so the master
+        cannot send two goals to one code even where its values do not tell codes apart (a
+        goal-seeing worker), and an unseen goal inherits the code of the decisions nearest to
+        it. A goal drawn more often than its
+        share has rows the exact shares move to another code; voting over a whole share
+        outvotes them (half a share let start noise pick them: plus maze MI 0.55 instead of
+        0.94 log K in one seed, the same checkpoint). Greedy: each row's best code."""
         if self.params.master_assign == "greedy" or not self.decisions:
             return self.values(x).argmax(axis=1)
         context = np.stack(self.decisions)
         assigned = equipartition_codes(self.values(context))
         distance = ((x[:, None, :] - context[None, :, :]) ** 2).sum(axis=2)
-        k = max(1, len(context) // 8)
-        kth = np.partition(distance, k - 1, axis=1)[:, k - 1 : k]
-        votes = (distance <= kth).astype(np.float64) @ np.eye(self.params.codes)[assigned]
-        return votes.argmax(axis=1)  # ties included in the vote; a tied vote takes the lower
+        share = -(-len(context) // self.params.codes)
+        nearest = np.argsort(distance, axis=1, kind="stable")[:, :share]  # ties: the older
+        votes = np.eye(self.params.codes)[assigned[nearest]].sum(axis=1)
+        return votes.argmax(axis=1)  # a tied vote takes the lower code
 
     def start_inputs(self, observations: np.ndarray, goals: np.ndarray) -> np.ndarray:
         """Batched :func:`master_input` at an episode's start (no code followed yet)."""

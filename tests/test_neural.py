@@ -377,3 +377,31 @@ def test_flat_her_ends_a_relabelled_transition_where_it_reaches_its_new_goal():
     assert reached.sum() > 10
     np.testing.assert_array_equal(samples.dones.view(-1).numpy().astype(bool), reached)
     np.testing.assert_array_equal(samples.rewards.view(-1).numpy(), reached.astype(np.float32))
+
+
+def test_greedy_code_of_a_goal_drawn_beyond_its_share_is_its_majority_code_from_every_start():
+    """Start noise, one goal drawn more often than a code's share among the recent decisions:
+    the exact shares move the rows that lose least to another code, and those lie together
+    (their starts are alike), so a vote over half a share of neighbours gave starts near them
+    the other code (plus maze: one goal's evaluation episodes split over two codes, MI 0.55
+    log K). Voting over a whole share, every start of that goal gets its majority code."""
+    world = PointArena()
+    h = Hierarchy(world, NeuralParams(codes=4), seed=0)
+    goals = np.stack([world.goal_vector(g) for g in world.goals[::2]])
+    obs_dim = world.observation_space["observation"].shape[0]
+    counts = [22, 16, 16, 10]  # the only free slots are code 3's
+    which = np.repeat(np.arange(4), counts)
+    starts = np.zeros((len(which), obs_dim), dtype=np.float32)
+    starts[:, 0] = np.concatenate([np.linspace(0.0, 0.1, n) for n in counts])  # start noise
+    x = h.start_inputs(starts, goals[which]).astype(np.float32)
+
+    def values(inputs):  # goal i prefers code i; goal 0 less so the further its start
+        near = ((inputs[:, None, obs_dim : obs_dim + 2] - goals[None]) ** 2).sum(-1).argmin(1)
+        return 5.0 * np.eye(4)[near] - np.outer(inputs[:, 0] * (near == 0), [1, 0, 0, 0])
+
+    h.values = values
+    h.decisions.extend(x)
+    assigned = equipartition_codes(values(x))
+    assert np.bincount(assigned[:22]).tolist() == [16, 0, 0, 6], "6 of goal 0's rows move"
+    greedy = [h.choose_code(row, explore=False, rng=None) for row in x[:22]]
+    assert greedy == [0] * 22
