@@ -1,6 +1,6 @@
 #!/usr/bin/env bash
 # Single-setting probes quoted in the README, 5 seeds each (the study mazes with the previous
-# grid defaults, re-select, the large built-in mazes with the defaults), written to
+# grid defaults and other betas, re-select, the large built-in mazes with the defaults), written to
 # docs/results/probes.json. Run from the repository
 # root with the venv active:
 #   bash docs/results/probes.sh              # every probe
@@ -19,6 +19,9 @@ probe open_8goals_reselect 5 --config open_8goals --code-mode reselect
 probe four_rooms_4goals_beta0.01_window1 5 --config four_rooms_4goals --beta 0.01 --window 1
 probe four_rooms_8goals_beta0.01_window1 5 --config four_rooms_8goals --beta 0.01 --window 1
 probe four_rooms_4goals_beta0.01 5 --config four_rooms_4goals --beta 0.01
+probe four_rooms_4goals_beta0.15 5 --config four_rooms_4goals --beta 0.15
+probe four_rooms_4goals_beta0.2 5 --config four_rooms_4goals --beta 0.2
+probe four_rooms_4goals_beta0.3 5 --config four_rooms_4goals --beta 0.3
 probe nine_rooms_defaults 5 --maze nine_rooms --codes 8
 probe sixteen_rooms_defaults 5 --maze sixteen_rooms --codes 8
 python - "$out" <<'PY'
