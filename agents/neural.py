@@ -197,15 +197,6 @@ class Hierarchy:
         held[:, -1] = 1.0
         return np.concatenate([observations, goals, held], axis=1)
 
-    def goal_codes(self, observations: np.ndarray, goals: np.ndarray) -> np.ndarray:
-        """(n, G) codes the master gives each of ``goals`` (G, D) from each of
-        ``observations`` (n, d) at an episode's start."""
-        n, g = len(observations), len(goals)
-        if n == 0:
-            return np.zeros((0, g), dtype=np.int64)
-        x = self.start_inputs(np.repeat(observations, g, 0), np.tile(goals, (n, 1)))
-        return self.codes_for(x).reshape(n, g)
-
     def intrinsic_reward(self, snippets: np.ndarray, codes: np.ndarray) -> np.ndarray:
         """Posterior term log q(c|xi) - log p(c), batched, bounded as on the grid."""
         log_q = self.posterior.log_probs(snippets)[np.arange(len(codes)), codes]

@@ -338,13 +338,12 @@ class IntrinsicReplayBuffer(DictReplayBuffer):
         if h.params.worker_goal:  # any point reached later: HER's future strategy
             offset = np.random.randint((pos - start) % self.buffer_size, length)
             goals = self.next_achieved[(start + offset) % self.buffer_size, e].astype(np.float64)
-            codes = h.codes_for(h.start_inputs(first_obs, goals))
-        else:  # a training goal reached later, with the master's code for it
+        else:  # a training goal reached later
             target = self.reached[pos, e]
             keep = target >= 0
             rows, pos, e, target, first_obs = (v[keep] for v in (rows, pos, e, target, first_obs))
             goals = self.targets[target]
-            codes = h.goal_codes(first_obs, self.targets)[np.arange(len(target)), target]
+        codes = h.codes_for(h.start_inputs(first_obs, goals))  # the master's, from the start
         achieved = self.next_achieved[pos, e]
         reward = np.asarray(self.compute_reward(achieved, goals, None), dtype=np.float64)
         reached = np.asarray(self.compute_terminated(achieved, goals, None), dtype=np.float32)

@@ -172,7 +172,7 @@ def test_exploring_master_follows_the_codes_evaluation_and_hindsight_give():
         goal = goals[i % 4]
         obs, _ = greedy.reset(seed=i, options={"goal": goal})
         evaluated = greedy._code
-        relabelled = h.goal_codes(obs["observation"][None], targets)[0, i % 4]
+        relabelled = h.codes_for(h.start_inputs(obs["observation"][None], targets[i % 4][None]))[0]
         train.reset(seed=i, options={"goal": goal})
         if i >= 64:  # the decision window is full
             assert train._code == evaluated == relabelled
@@ -240,13 +240,12 @@ def test_hindsight_of_a_code_only_worker_relabels_with_training_goals_reached_la
     codes = samples.observations["code"].view(-1).numpy().astype(np.int64)
     rewards = samples.rewards.view(-1).numpy()
     first = buffer.observations["observation"][rows - rows % 10, 0]
-    goal_codes = h.goal_codes(first, targets)
     for i, row in enumerate(rows):
         target = buffer.reached[row, 0]
         if target < 0:
             assert codes[i] == buffer.codes[row, 0]
             continue
-        assert codes[i] == goal_codes[i, target]
+        assert codes[i] == h.codes_for(h.start_inputs(first[i : i + 1], targets[target][None]))[0]
         expected = float(world.compute_reward(buffer.next_achieved[row, 0], targets[target], None))
         assert rewards[i] == pytest.approx(expected + buffer.planner_rewards[row, 0])
 
