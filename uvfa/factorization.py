@@ -97,6 +97,11 @@ class UVFAModel:
         return self.state_features @ self.weights @ self.state_features[goal_ids].T
 
 
+def observed_moves(transitions: np.ndarray) -> np.ndarray:
+    """(S, A) the state each move leads to, an unseen move (-1) staying where it is."""
+    return np.where(transitions >= 0, transitions, np.arange(len(transitions))[:, None])
+
+
 def successor_values(transitions: np.ndarray, goal_ids: np.ndarray) -> np.ndarray:
     """(S, len(goal_ids)) M(s, g) = sum_t gamma^t P(s_t = g | s_0 = s) for a uniformly random
     walk over the observed moves (an unseen move stays), gamma = 1 - 1/S so it decays over
@@ -104,7 +109,7 @@ def successor_values(transitions: np.ndarray, goal_ids: np.ndarray) -> np.ndarra
     of M over s's moves, so less than its best move's: a greedy walk on M strictly climbs and
     reaches g from every state the observed moves connect to it."""
     n, n_actions = transitions.shape
-    nxt = np.where(transitions >= 0, transitions, np.arange(n)[:, None])
+    nxt = observed_moves(transitions)
     walk = np.zeros((n, n))
     np.add.at(walk, (np.repeat(np.arange(n), n_actions), nxt.ravel()), 1.0 / n_actions)
     gamma = 1.0 - 1.0 / n
@@ -119,7 +124,7 @@ def successor_steps(transitions: np.ndarray, goal_ids: np.ndarray) -> np.ndarray
     to a neighbour with a shorter walk, so it reaches the goal too."""
     m = successor_values(transitions, goal_ids)  # (S, U)
     n = len(transitions)
-    nxt = np.where(transitions >= 0, transitions, np.arange(n)[:, None])  # (S, A)
+    nxt = observed_moves(transitions)
     cols = np.arange(len(goal_ids))
     step = nxt[np.arange(n)[:, None], m[nxt].argmax(axis=1)]  # (S, U) the greedy move's state
     steps = np.full(m.shape, 2.0 * n)
@@ -257,10 +262,10 @@ def greedy_reach(predicted_steps: np.ndarray, goal_id: int, transitions: np.ndar
     """(S,) whether a greedy walk on the values seeded from ``predicted_steps`` reaches the
     goal from each state within twice the number of states' steps (every walk at once)."""
     q = seeded_q(predicted_steps, goal_id, transitions, 0.95)  # any gamma: same argmax
-    states = np.arange(len(transitions))
+    moves, states = observed_moves(transitions), np.arange(len(transitions))
     for _ in range(2 * len(transitions)):
-        nxt = transitions[states, q[states].argmax(axis=1)]
-        states = np.where((states == goal_id) | (nxt < 0), states, nxt)  # unseen move: stay
+        nxt = moves[states, q[states].argmax(axis=1)]
+        states = np.where(states == goal_id, states, nxt)
     return states == goal_id
 
 
@@ -269,5 +274,5 @@ def seeded_q(
 ) -> np.ndarray:
     """Q(s, a) = 1 if the observed move reaches the goal, else gamma * V_hat(next state)."""
     v_hat = gamma ** (np.maximum(predicted_steps, 1.0) - 1.0)
-    nxt = np.where(transitions >= 0, transitions, np.arange(len(transitions))[:, None])
+    nxt = observed_moves(transitions)
     return np.where(nxt == goal_id, 1.0, gamma * v_hat[nxt])
