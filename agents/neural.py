@@ -177,10 +177,10 @@ class Hierarchy:
         assignment of those decisions that gives no code more than its share, so the master
         cannot send two goals to one code even where its values do not tell codes apart (a
         goal-seeing worker), and an unseen goal inherits the code of the decisions nearest to
-        it. A goal drawn more often than its
-        share has rows the exact shares move to another code; voting over a whole share
-        outvotes them (half a share let start noise pick them: plus maze MI 0.55 instead of
-        0.94 log K in one seed, the same checkpoint). Greedy: each row's best code."""
+        it. A goal drawn more often than its share has rows the exact shares move to another
+        code; voting over a whole share outvotes them (half a share let start noise pick
+        them: plus maze MI 0.55 instead of 0.94 log K in one seed, the same checkpoint).
+        Greedy: each row's best code."""
         if self.params.master_assign == "greedy" or not self.decisions:
             return self.values(x).argmax(axis=1)
         context = np.stack(self.decisions)
