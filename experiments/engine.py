@@ -78,6 +78,10 @@ def ray_session(engine: Engine):
     # CSV / JSON / TensorBoard copies would only cost time
     os.environ.setdefault("TUNE_DISABLE_AUTO_CALLBACK_LOGGERS", "1")
     os.environ.setdefault("RAY_AIR_NEW_OUTPUT", "0")
+    # Tune runs each trial in its own directory by default, where a relative config or maze
+    # path (`ihrl sweep my.toml`, `maze = "mazes/x.txt"`) names nothing: trials started here
+    # keep this process's working directory, as serial ones do (every output path is absolute)
+    os.environ.setdefault("RAY_CHDIR_TO_TRIAL_DIR", "0")
     try:
         import ray
         from ray import tune

@@ -129,3 +129,21 @@ def test_a_search_writes_a_best_config_that_trains(tmp_path):
     assert set(summary["best_overrides"]) == {"beta", "lam"} and summary["samples"] == 3
     run = tmp_path / "best-run"
     assert main(["train", "grid", "--config", str(best), "--no-progress", "--out", str(run)]) == 0
+
+
+def test_a_ray_sweep_finds_a_config_and_maze_given_relative_to_the_working_directory(
+    tmp_path, monkeypatch
+):
+    from experiments.cli import main
+
+    (tmp_path / "mazes").mkdir()
+    (tmp_path / "mazes" / "corridor.txt").write_text("#########\n#G..S..G#\n#########\n")
+    (tmp_path / "corridor.toml").write_text(
+        'maze = "mazes/corridor.txt"\ncodes = 2\nn_envs = 8\nsteps = 200\neval_every = 50\n'
+        "solved_patience = 0\n"
+    )
+    monkeypatch.chdir(tmp_path)
+    monkeypatch.delenv("RAY_CHDIR_TO_TRIAL_DIR", raising=False)
+    assert main(["sweep", "corridor.toml", "--seeds", "1", "--out", "study"]) == 0
+    rows = json.loads((tmp_path / "study" / "summary.json").read_text())["rows"]
+    assert rows[0]["summary"]["train_win_rate"] is not None
