@@ -140,15 +140,19 @@ def summary(run: NeuralRun) -> dict:
             for i, eps in enumerate(per_goal)
         ],
         "env_steps": run.env_steps,
-        "steps_to_train_success_0_9": steps_to_train_success(run.history, 0.9),
+        "steps_to_train_success_0_9": steps_to_success(run.history, "train_success", 0.9),
+        "steps_to_eval_success_0_9": steps_to_success(run.history, "win_rate", 0.9),
         "wall_clock_s": run.wall_clock_s,
         **fingertip_table(run),
     }
 
 
-def steps_to_train_success(history: list[dict], level: float) -> int | None:
-    """Env steps at the first evaluation whose training-episode success is >= ``level``."""
-    return next((row["env_steps"] for row in history if row["train_success"] >= level), None)
+def steps_to_success(history: list[dict], key: str, level: float) -> int | None:
+    """Env steps at the first metrics row whose ``key`` is >= ``level``: ``train_success``,
+    the exploring training episodes since the row before (the hierarchy's include its
+    ``master_eps`` random codes, which the flat baseline does not have), or ``win_rate``, the
+    greedy evaluation on the training goals (the same protocol for every method)."""
+    return next((row["env_steps"] for row in history if row[key] >= level), None)
 
 
 def fingertip_table(run: NeuralRun) -> dict:

@@ -28,6 +28,7 @@ METRICS = (
     "mi_over_log_k",
     "median_steps_to_goal",
     "steps_to_train_success_0_9",
+    "steps_to_eval_success_0_9",
     "heldout_zero_shot",
     "heldout_after_adapt",
     "wall_clock_s",

@@ -51,8 +51,9 @@ def test_smoke_run_writes_a_complete_run_directory(tmp_path, world):
     n_goals = 4 if world == "point-arena" else 2  # the arena's default: 4 ring goals train
     assert summary["env_steps"] == 1000 and len(summary["per_goal"]) == n_goals
     assert summary["mutual_information_max_nats"] == pytest.approx(np.log(2))
-    first = next((r["env_steps"] for r in rows if r["train_success"] >= 0.9), None)
-    assert summary["steps_to_train_success_0_9"] == first
+    for key, name in (("train_success", "train"), ("win_rate", "eval")):
+        first = next((r["env_steps"] for r in rows if r[key] >= 0.9), None)
+        assert summary[f"steps_to_{name}_success_0_9"] == first
 
 
 def tiny_config(**overrides) -> train_neural.NeuralConfig:
@@ -257,3 +258,16 @@ def test_standardized_inputs_reach_every_network_and_only_with_the_flag(tmp_path
     desired = master.centre[-codes - goal : -codes]  # goals share the achieved goal's statistics
     torch.testing.assert_close(posterior.centre[:goal], desired)
     assert (posterior.centre[goal:] == 0).all()  # the action and the valid flag pass unchanged
+
+
+def test_steps_to_success_reads_exploring_episodes_or_the_greedy_evaluation():
+    from experiments.evaluate_neural import steps_to_success
+
+    history = [
+        {"env_steps": 1000, "train_success": 0.5, "win_rate": 0.95},
+        {"env_steps": 2000, "train_success": 0.92, "win_rate": 0.8},
+        {"env_steps": 3000, "train_success": 1.0, "win_rate": 1.0},
+    ]
+    assert steps_to_success(history, "win_rate", 0.9) == 1000
+    assert steps_to_success(history, "train_success", 0.9) == 2000
+    assert steps_to_success(history, "win_rate", 1.01) is None
