@@ -147,6 +147,7 @@ class Hierarchy:
         self.master_eps = params.master_eps_start
         self.segments: deque[tuple] = deque(maxlen=params.master_capacity)
         self.decisions: deque[np.ndarray] = deque(maxlen=params.assign_window)
+        self.decision_codes: deque[int] = deque(maxlen=params.assign_window)  # -1: none yet
 
     # ----------------------------------------------------------------- acting
     @torch.no_grad()
@@ -164,11 +165,14 @@ class Hierarchy:
         thus follow exactly the codes evaluation will, and the posterior learns the mapping
         that is evaluated. ``rng`` is the env's own seeded RNG, so an episode replays exactly
         from its reset seed."""
-        if explore:
-            self.decisions.append(x)
-            if rng.random() < self.master_eps:
-                return int(rng.integers(self.params.codes))
-        return int(self.codes_for(x[None])[0])
+        if not explore:
+            return int(self.codes_for(x[None])[0])
+        self.decisions.append(x)
+        self.decision_codes.append(-1)
+        self.decision_codes[-1] = code = int(self.codes_for(x[None])[0])
+        if rng.random() < self.master_eps:
+            return int(rng.integers(self.params.codes))
+        return code
 
     def codes_for(self, x: np.ndarray) -> np.ndarray:
         """(B, D) master inputs -> (B,) codes, the one rule for acting, evaluating and
@@ -180,11 +184,18 @@ class Hierarchy:
         it. A goal drawn more often than its share has rows the exact shares move to another
         code; voting over a whole share outvotes them (half a share let start noise pick
         them: plus maze MI 0.55 instead of 0.94 log K in one seed, the same checkpoint).
-        Greedy: each row's best code."""
+        With ``assign_memory`` a decision's own code (the rule's, when it was taken) is worth
+        that many standard deviations of the decisions' values more, so the mapping changes
+        only where the values clearly prefer another. Greedy: each row's best code."""
         if self.params.master_assign == "greedy" or not self.decisions:
             return self.values(x).argmax(axis=1)
         context = np.stack(self.decisions)
-        assigned = equipartition_codes(self.values(context))
+        values = self.values(context)
+        if self.params.assign_memory > 0.0:
+            own = np.array(self.decision_codes)
+            rows = np.flatnonzero(own >= 0)
+            values[rows, own[rows]] += self.params.assign_memory * values.std()
+        assigned = equipartition_codes(values)
         distance = ((x[:, None, :] - context[None, :, :]) ** 2).sum(axis=2)
         share = -(-len(context) // self.params.codes)
         nearest = np.argsort(distance, axis=1, kind="stable")[:, :share]  # ties: the older
@@ -246,6 +257,7 @@ class Hierarchy:
             "posterior_opt": self.posterior_opt.state_dict(),
             "segments": list(self.segments),
             "decisions": list(self.decisions),
+            "decision_codes": list(self.decision_codes),
             "rng": self.rng.bit_generator.state,
             "master_eps": self.master_eps,
         }
@@ -257,5 +269,6 @@ class Hierarchy:
         self.posterior_opt.load_state_dict(state["posterior_opt"])
         self.segments.extend(state["segments"])
         self.decisions.extend(state["decisions"])
+        self.decision_codes.extend(state["decision_codes"])
         self.rng.bit_generator.state = state["rng"]
         self.master_eps = state["master_eps"]

@@ -139,6 +139,14 @@ class NeuralParams(CoreParams):
     assign_window: int = param(
         64, "recent master decisions the equipartition spreads over the codes", low=1
     )
+    assign_memory: float = param(
+        0.0,
+        "equipartition: a recent decision keeps the code it was given unless another code's "
+        "value beats it by this many standard deviations of the recent decisions' values "
+        "(0: assigned from the values alone, where a goal-seeing worker's near-equal values "
+        "reshuffle the code of every goal while the master relearns)",
+        low=0.0,
+    )
     worker_hindsight: bool = param(
         True,
         "relabel sampled worker transitions with the code the master assigns to a goal "

@@ -404,3 +404,36 @@ def test_greedy_code_of_a_goal_drawn_beyond_its_share_is_its_majority_code_from_
     assert np.bincount(assigned[:22]).tolist() == [16, 0, 0, 6], "6 of goal 0's rows move"
     greedy = [h.choose_code(row, explore=False, rng=None) for row in x[:22]]
     assert greedy == [0] * 22
+
+
+def test_assign_memory_keeps_the_mapping_through_a_small_swap_of_values():
+    """A goal-seeing worker's values hardly tell codes apart, and while the master relearns
+    they swap (arena: every goal's code reshuffled twice in 30k steps, posterior accuracy
+    0.94 -> 0.35). With ``assign_memory`` the decisions keep the codes they were given until
+    another code's value is clearly better; without it the swap moves the mapping."""
+    world = PointArena()
+    goals = np.stack([world.goal_vector(g) for g in world.goals[::2]])
+    obs_dim = world.observation_space["observation"].shape[0]
+    which = np.tile(np.arange(4), 16)
+    h0 = Hierarchy(world, NeuralParams(codes=4), seed=0)
+    x = h0.start_inputs(np.zeros((64, obs_dim), dtype=np.float32), goals[which])
+
+    def preferring(order):  # goal i's best code is order[i], by 0.1; returns differ by goal
+        def values(inputs):
+            g = ((inputs[:, None, obs_dim : obs_dim + 2] - goals[None]) ** 2).sum(-1).argmin(1)
+            return -10.0 * g[:, None] + 0.1 * np.eye(4)[np.asarray(order)[g]]
+
+        return values
+
+    def codes_after_swap(memory: float) -> list[int]:
+        h = Hierarchy(world, NeuralParams(codes=4, assign_memory=memory), seed=0)
+        h.master_eps = 0.0
+        h.values = preferring([0, 1, 2, 3])
+        for row in x:
+            h.choose_code(row, explore=True, rng=np.random.default_rng(0))
+        assert list(h.decision_codes)[-4:] == [0, 1, 2, 3]
+        h.values = preferring([1, 0, 2, 3])  # goals 0 and 1 now prefer each other's code
+        return [int(c) for c in h.codes_for(x[:4])]
+
+    assert codes_after_swap(0.0) == [1, 0, 2, 3]
+    assert codes_after_swap(0.5) == [0, 1, 2, 3]
