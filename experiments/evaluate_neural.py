@@ -12,7 +12,7 @@ import numpy as np
 from stable_baselines3.common.base_class import BaseAlgorithm
 
 from agents.episode import Episode
-from agents.metrics import contingency, fingertip_motion, information, performance
+from agents.metrics import contingency, entropy_of, fingertip_motion, information, performance
 from agents.neural import Hierarchy
 from envs.goal_env import MultiGoalEnv
 from experiments.settings import NeuralConfig
@@ -92,15 +92,19 @@ def _episode(run: NeuralRun, env, world: MultiGoalEnv, goal, code: int | None, s
 
 
 def measure(run: NeuralRun, episodes: list[Episode]) -> dict:
-    """Performance and, for the hierarchy, posterior accuracy and I(c; xi) of ``episodes``."""
+    """Performance and, for the hierarchy, posterior accuracy, I(c; xi) of ``episodes`` and
+    its bound H(c): every step counts, so codes whose episodes end sooner weigh less, and H(c)
+    falls below log K where episode lengths differ (a posterior that names every step's code
+    reaches H(c), not log K)."""
     row = performance(episodes)
     if run.hierarchical:
         snippets = np.concatenate([np.stack(ep.snippets) for ep in episodes])
         codes = np.concatenate([np.asarray(ep.codes) for ep in episodes])
         log_q = run.hierarchy.posterior.log_probs(snippets)
         row.update(information(log_q, codes, run.config.codes))
+        row["code_entropy_nats"] = entropy_of(np.bincount(codes) / len(codes))
     else:
-        row.update(posterior_accuracy=None, mutual_information_nats=None)
+        row.update(posterior_accuracy=None, mutual_information_nats=None, code_entropy_nats=None)
     return row
 
 
@@ -127,6 +131,7 @@ def summary(run: NeuralRun) -> dict:
         "posterior_accuracy": m["posterior_accuracy"],
         "mutual_information_nats": m["mutual_information_nats"],
         "mutual_information_max_nats": float(np.log(run.config.codes)),
+        "code_entropy_nats": m["code_entropy_nats"],
         "code_goal_contingency": table.tolist(),
         "eval_episodes_per_goal": repeats,
         "per_goal": [

@@ -51,6 +51,11 @@ def test_smoke_run_writes_a_complete_run_directory(tmp_path, world):
     n_goals = 4 if world == "point-arena" else 2  # the arena's default: 4 ring goals train
     assert summary["env_steps"] == 1000 and len(summary["per_goal"]) == n_goals
     assert summary["mutual_information_max_nats"] == pytest.approx(np.log(2))
+    if summary["method"] == "ihrl":  # H(c) of the evaluated steps bounds the MI estimate
+        table = np.array(summary["code_goal_contingency"]).sum(axis=0)
+        p = table[table > 0] / table.sum()
+        assert summary["code_entropy_nats"] == pytest.approx(-(p * np.log(p)).sum())
+        assert summary["mutual_information_nats"] <= summary["code_entropy_nats"] + 1e-9
     for key, name in (("train_success", "train"), ("win_rate", "eval")):
         first = next((r["env_steps"] for r in rows if r[key] >= 0.9), None)
         assert summary[f"steps_to_{name}_success_0_9"] == first
