@@ -33,13 +33,18 @@ def trace(name: str, seed: int, memory: float) -> list[dict]:
     config = build_config(NeuralConfig, config_path(name), None)
     config.seed, config.assign_memory = seed, memory
     rows: list[dict] = []
-    evaluate = train_neural.NeuralTraining.evaluate
+    evaluate, evaluation = train_neural.NeuralTraining.evaluate, evaluate_neural.evaluation
+    last: list = []  # the episodes the metrics row was measured on
+
+    def recorded(training, goals=None):
+        last[:] = evaluation(training, goals)
+        return list(last)
 
     def traced(training: train_neural.NeuralTraining) -> dict:
         row = evaluate(training)
         world = training.eval_env.unwrapped
         codes: dict[str, list[int]] = {}
-        for ep in evaluate_neural.evaluation(training):
+        for ep in last:
             codes.setdefault(world.goal_name(ep.goal), []).append(int(ep.codes[0]))
         values = training.hierarchy.values(np.stack(training.hierarchy.decisions))
         rows.append(
@@ -56,13 +61,13 @@ def trace(name: str, seed: int, memory: float) -> list[dict]:
         print(json.dumps(rows[-1]), flush=True)
         return row
 
-    train_neural.NeuralTraining.evaluate = traced
+    train_neural.NeuralTraining.evaluate, evaluate_neural.evaluation = traced, recorded
     try:
         with tempfile.TemporaryDirectory() as tmp:
             run_dir = Path(tmp) / "run"
             train_neural.run(train_neural.start(config, run_dir), run_dir, progress=False)
     finally:
-        train_neural.NeuralTraining.evaluate = evaluate
+        train_neural.NeuralTraining.evaluate, evaluate_neural.evaluation = evaluate, evaluation
     return rows
 
 
