@@ -168,25 +168,27 @@ class CodeConditionedEnv(gym.Wrapper):
         h, p = self.hierarchy, self.hierarchy.params
         self._window = snippet = self._next_window(action)  # never mutated afterwards
         obs, env_reward, terminated, truncated, info = self.env.step(action)
-        info = StepInfo(info)
-        planner = -1.0 if self._code != self._prev_code else 0.0
-        reward = float(env_reward) + p.lam * planner
-        info.update(
+        env_reward, code = float(env_reward), self._code
+        planner = -1.0 if code != self._prev_code else 0.0
+        reward = env_reward + p.lam * planner
+        info = StepInfo(
+            info,
             snippet=snippet,
-            code=self._code,
+            code=code,
             env_reward=env_reward,
             achieved_goal=obs["achieved_goal"],
         )
         self._seg.add(reward, p.master_gamma)
         ep = self._episode
-        ep.returns["env"] += float(env_reward)
-        ep.returns["planner"] += planner
+        returns = ep.returns
+        returns["env"] += env_reward
+        returns["planner"] += planner
         ep.snippets.append(snippet)
-        ep.codes.append(self._code)
-        ep.rewards.append([float(env_reward), 0.0, p.lam * planner])  # posterior: at sampling
-        if not self.explore:
+        ep.codes.append(code)
+        if not self.explore:  # per-step records for figures and recordings only
             ep.positions.append(np.asarray(obs["achieved_goal"]).copy())
-        self._obs, self._t, self._prev_code = obs, self._t + 1, self._code
+            ep.rewards.append([env_reward, 0.0, p.lam * planner])  # posterior: at sampling
+        self._obs, self._t, self._prev_code = obs, self._t + 1, code
         if terminated or truncated:
             # fixed mode: a truncated episode is over for the master too (see agents.tabular)
             self._close_segment(obs, terminated or (truncated and p.code_mode == "fixed"))
@@ -242,7 +244,6 @@ class IntrinsicReplayBuffer(DictReplayBuffer):
             raise ValueError("IntrinsicReplayBuffer holds at most 2**24 transitions")
         shape = (self.buffer_size, self.n_envs)
         self.snippets = np.zeros((*shape, *snippet_shape), dtype=np.float32)
-        self.codes = np.zeros(shape, dtype=np.int64)
         self.env_rewards = np.zeros(shape, dtype=np.float32)
         self.planner_rewards = np.zeros(shape, dtype=np.float32)
         self.next_achieved = np.zeros((*shape, goal_dim), dtype=np.float32)
@@ -281,17 +282,21 @@ class IntrinsicReplayBuffer(DictReplayBuffer):
         goal = np.argmax(hits[np.minimum(next_hit, length - 1)], axis=1)
         self.reached[rows, e] = np.where(next_hit < length, goal, -1)
 
+    @property
+    def codes(self) -> np.ndarray:
+        """(buffer, envs) codes that acted: the observations' own, stored once."""
+        return self.observations["code"][..., 0]
+
     def add(self, obs, next_obs, action, reward, done, infos) -> None:
         """Also: the worker bootstraps under the code that acted (each code's worker is its
         own option; a re-selection is the master's business), as on the grid."""
         next_obs = {**next_obs, "code": obs["code"]}
         pos = self.pos
         for e, info in enumerate(infos):
-            if self.ep_length[pos, e] > 0:  # overwriting an old episode: retire all of it
+            if self.ep_length[pos, e]:  # overwriting an old episode: retire all of it
                 end = self.ep_start[pos, e] + self.ep_length[pos, e]
                 self.ep_length[np.arange(pos, end) % self.buffer_size, e] = 0
             self.snippets[pos, e] = info["snippet"]
-            self.codes[pos, e] = info["code"]
             self.env_rewards[pos, e] = info["env_reward"]
             self.next_achieved[pos, e] = info["achieved_goal"].reshape(-1)
         self.planner_rewards[pos] = reward - self.env_rewards[pos]

@@ -76,15 +76,34 @@ def bench_sac_updates(net_arch: list[int], batch_size: int, updates: int, seed: 
     return updates / (time.perf_counter() - start)
 
 
-def run(out: Path, maze: str = "u_maze", seed: int = 0) -> dict:
-    """Best of three repeats per env entry (the least disturbed measurement)."""
+def paired_env_sides(maze: str, steps: int, seed: int, pairs: int) -> dict:
+    """Flat and hierarchy env sides run in alternation, ``pairs`` times: on a shared machine
+    the speed drifts by +-10 % between seconds, so each hierarchy run is compared with the
+    flat run just before it and the median of those ratios is reported."""
+    flat, hierarchy = [], []
+    for _ in range(pairs):
+        flat.append(bench_env_side(maze, "flat_her", steps, seed))
+        hierarchy.append(bench_env_side(maze, "ihrl", steps, seed))
+    ratios = np.asarray(hierarchy) / np.asarray(flat)
+    return {
+        "flat_env_side": flat,
+        "hierarchy_env_side": hierarchy,
+        "paired_ratios": ratios.tolist(),
+        "median_ratio": float(np.median(ratios)),
+    }
+
+
+def run(out: Path, maze: str = "u_maze", seed: int = 0, pairs: int = 7) -> dict:
+    """Best of three repeats per world entry (the least disturbed measurement); the two env
+    sides in ``pairs`` alternating pairs (:func:`paired_env_sides`)."""
     torch.set_num_threads(1)
     steps = 20_000
+    sides = paired_env_sides(maze, steps, seed, pairs)
     rates = {
         "raw_gymnasium_robotics": max(bench_env(raw_point_maze(maze), steps, seed) for _ in "123"),
         "ihrl_point_maze": max(bench_env(PointMaze(maze), steps, seed) for _ in "123"),
-        "flat_env_side": max(bench_env_side(maze, "flat_her", steps, seed) for _ in "123"),
-        "hierarchy_env_side": max(bench_env_side(maze, "ihrl", steps, seed) for _ in "123"),
+        "flat_env_side": float(np.median(sides["flat_env_side"])),
+        "hierarchy_env_side": float(np.median(sides["hierarchy_env_side"])),
     }
     updates = {
         f"sac_{'x'.join(map(str, arch))}_batch{bs}": bench_sac_updates(arch, bs, 300, seed)
@@ -98,9 +117,9 @@ def run(out: Path, maze: str = "u_maze", seed: int = 0) -> dict:
             "ihrl_point_maze_over_raw": rates["ihrl_point_maze"] / rates["raw_gymnasium_robotics"],
             "hierarchy_env_side_over_raw": rates["hierarchy_env_side"]
             / rates["raw_gymnasium_robotics"],
-            "hierarchy_env_side_over_flat_env_side": rates["hierarchy_env_side"]
-            / rates["flat_env_side"],
+            "hierarchy_env_side_over_flat_env_side": sides["median_ratio"],
         },
+        "env_side_pairs": sides,
         "machine": {"python": platform.python_version(), "torch_threads": 1},
     }
     out.mkdir(parents=True, exist_ok=True)
