@@ -7,7 +7,7 @@ import dataclasses
 from pathlib import Path
 
 from experiments.artifacts import write_artifacts
-from experiments.config import ConfigError, add_config_args, build_config
+from experiments.config import ConfigError, add_config_args, build_config, config_path
 from experiments.rundir import check_fresh_out, format_summary, prepare_out_dir, read_config
 from experiments.settings import (
     AdaptConfig,
@@ -15,7 +15,6 @@ from experiments.settings import (
     GridConfig,
     Method,
     NeuralConfig,
-    config_path,
 )
 from experiments.worlds import check_maze_goals
 

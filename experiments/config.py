@@ -127,13 +127,72 @@ def build_config(
     return from_dict(cls, values)
 
 
+CONFIG_DIR = Path(__file__).with_name("configs")
+
+
+def load_toml(path: str | Path) -> dict[str, Any]:
+    """A config file's values over those of its ``base``: a shipped config name or a TOML
+    file (relative to this one), itself possibly based on another. A variant then says only
+    what it changes (``base = "point_maze_plus_4goals"`` and ``worker_goal = false``)."""
+    chain: list[Path] = []
+    values: dict[str, Any] = {}
+    path = Path(path)
+    while True:
+        if path.resolve() in chain:
+            names = " -> ".join(str(p) for p in [*chain, path.resolve()])
+            raise ConfigError(f"config bases form a cycle ({names}); remove one base")
+        chain.append(path.resolve())
+        try:
+            data = tomllib.loads(path.read_text())
+        except OSError as exc:
+            raise ConfigError(f"cannot read config {str(path)!r}: {exc.strerror}") from None
+        except tomllib.TOMLDecodeError as exc:
+            raise ConfigError(f"config {str(path)!r} is not valid TOML: {exc}") from None
+        values = {**data, **values}  # the including file's keys win
+        base = data.get("base")
+        if base is None:
+            break
+        if not isinstance(base, str):
+            raise ConfigError(f"config {str(path)!r}: base must be a config name or file")
+        path = base_path(base, path)
+    values.pop("base", None)
+    return values
+
+
+def shipped_names() -> str:
+    return ", ".join(sorted(p.stem for p in CONFIG_DIR.glob("*.toml")))
+
+
+def config_path(name: str | None) -> Path | None:
+    """A shipped config name (``open_4goals``) or a TOML file path."""
+    if name is None:
+        return None
+    shipped = CONFIG_DIR / f"{name}.toml"
+    if shipped.is_file():
+        return shipped
+    if Path(name).is_file():
+        return Path(name)
+    raise ConfigError(
+        f"unknown config {name!r}: not a shipped config ({shipped_names()}) nor a file"
+    )
+
+
+def base_path(base: str, including: Path) -> Path:
+    """``base`` of the config file ``including``: a ``.toml`` file relative to it, else a
+    shipped config name."""
+    if base.endswith(".toml"):
+        return including.parent / base
+    shipped = CONFIG_DIR / f"{base}.toml"
+    if not shipped.is_file():
+        raise ConfigError(
+            f"config {str(including)!r}: base {base!r} is not a shipped config "
+            f"({shipped_names()}) nor a .toml file"
+        )
+    return shipped
+
+
 def read_toml(path: str | Path, names: set[str]) -> dict[str, Any]:
-    try:
-        data = tomllib.loads(Path(path).read_text())
-    except OSError as exc:
-        raise ConfigError(f"cannot read config {str(path)!r}: {exc.strerror}") from None
-    except tomllib.TOMLDecodeError as exc:
-        raise ConfigError(f"config {str(path)!r} is not valid TOML: {exc}") from None
+    data = load_toml(path)
     unknown = sorted(set(data) - names)
     if unknown:
         known = ", ".join(sorted(names))

@@ -62,8 +62,8 @@ def grid_trial(job: dict, report=None) -> dict:
     import torch
 
     from experiments import generalize_grid, train_grid
-    from experiments.config import build_config
-    from experiments.settings import GeneralizeConfig, GridConfig, config_path
+    from experiments.config import build_config, config_path
+    from experiments.settings import GeneralizeConfig, GridConfig
 
     torch.set_num_threads(1)
     name, seed = job["config"], job["seed"]

@@ -8,7 +8,6 @@ validates every value from these classes before torch, SB3, MuJoCo or rerun are 
 from __future__ import annotations
 
 from dataclasses import dataclass
-from pathlib import Path
 from typing import Literal
 
 from agents.params import NeuralParams, TabularParams, param
@@ -23,22 +22,6 @@ Reward = Literal["sparse", "dense"]
 Device = Literal["auto", "cpu", "cuda"]
 GridMethod = Literal["ihrl", "ihrl_uvfa", "mlsh_warmup", "scratch", "scratch_zero"]
 GRID_METHODS: tuple[str, ...] = GridMethod.__args__
-
-
-CONFIG_DIR = Path(__file__).with_name("configs")
-
-
-def config_path(name: str | None) -> Path | None:
-    """A shipped config name (``open_4goals``) or a TOML file path."""
-    if name is None:
-        return None
-    shipped = CONFIG_DIR / f"{name}.toml"
-    if shipped.is_file():
-        return shipped
-    if Path(name).is_file():
-        return Path(name)
-    names = ", ".join(sorted(p.stem for p in CONFIG_DIR.glob("*.toml")))
-    raise ConfigError(f"unknown config {name!r}: not a shipped config ({names}) nor a file")
 
 
 @dataclass

@@ -39,8 +39,8 @@ def neural_trial(job: dict, report=None) -> dict:
     """One (method, seed) of a neural config: train (or resume) its run directory, then the
     held-out adaptation; returns its row."""
     from experiments import generalize_neural, train_neural
-    from experiments.config import build_config
-    from experiments.settings import AdaptConfig, NeuralConfig, config_path
+    from experiments.config import build_config, config_path
+    from experiments.settings import AdaptConfig, NeuralConfig
 
     config = build_config(NeuralConfig, config_path(job["config"]), None)
     config.method, config.seed = job["method"], job["seed"]
@@ -78,11 +78,9 @@ def markdown(name: str, rows: list[dict], adapt_steps: int) -> str:
 
 def is_grid_config(name: str) -> bool:
     """A shipped config or TOML file without a ``world`` key is a tabular grid config."""
-    import tomllib
+    from experiments.config import config_path, load_toml
 
-    from experiments.settings import config_path
-
-    return "world" not in tomllib.loads(config_path(name).read_text())
+    return "world" not in load_toml(config_path(name))
 
 
 def grid_row(job: dict, report=None) -> dict:
@@ -159,8 +157,8 @@ def run_search(
     evaluation success; writes ``OUT/best.toml``, a config for ``ihrl train --config``."""
     import dataclasses
 
-    from experiments.config import build_config
-    from experiments.settings import GridConfig, NeuralConfig, config_path
+    from experiments.config import build_config, config_path
+    from experiments.settings import GridConfig, NeuralConfig
 
     out = prepare_out_dir(Path(out).resolve())
     engine = engine or Engine()

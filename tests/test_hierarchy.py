@@ -1,3 +1,4 @@
+import dataclasses
 import json
 
 import numpy as np
@@ -144,6 +145,43 @@ def test_unknown_config_key_in_file(tmp_path, capsys):
     assert "unknown config key 'learning_rate'" in capsys.readouterr().err
 
 
+def test_a_config_based_on_another_says_only_what_it_changes(tmp_path):
+    from experiments.config import build_config, config_path, load_toml
+    from experiments.settings import NeuralConfig
+
+    shipped = build_config(NeuralConfig, config_path("point_maze_plus_4goals"), None)
+    variant = tmp_path / "sub" / "mine.toml"
+    variant.parent.mkdir()
+    variant.write_text('base = "point_maze_plus_4goals"\nworker_goal = false\ncodes = 2\n')
+    again = tmp_path / "again.toml"  # a base given as a file, relative to the including one
+    again.write_text('base = "sub/mine.toml"\nseed = 7\n')
+    config = build_config(NeuralConfig, again, None)
+    assert (config.worker_goal, config.codes, config.seed) == (False, 2, 7)
+    changed = {"worker_goal", "codes", "seed"}
+    for f in dataclasses.fields(NeuralConfig):
+        if f.name not in changed:
+            assert getattr(config, f.name) == getattr(shipped, f.name), f.name
+    assert "base" not in load_toml(again)
+
+
+@pytest.mark.parametrize(
+    "text, words",
+    [
+        ('base = "nowhere_4goals"\n', "base 'nowhere_4goals' is not a shipped config"),
+        ('base = "loop.toml"\n', "config bases form a cycle"),
+        ("base = 3\n", "base must be a config name or file"),
+    ],
+)
+def test_a_bad_config_base_is_one_line_and_exit_2(tmp_path, capsys, text, words):
+    cfg = tmp_path / "loop.toml"
+    cfg.write_text(text)
+    out = tmp_path / "never"
+    assert main(["train", "grid", "--config", str(cfg), "--out", str(out)]) == 2
+    err = capsys.readouterr().err.strip()
+    assert words in err and "\n" not in err
+    assert not out.exists()
+
+
 def test_greedy_training_is_deterministic_given_state():
     training = GridTraining(tiny_config(steps=50))
     for _ in range(50):
@@ -166,8 +204,7 @@ def test_reselect_mode_learns_and_logs_the_planner_term(tmp_path):
 
 def test_a_larger_posterior_weight_no_longer_costs_the_goals(tmp_path):
     """beta = 0.05 made the old, positive bonus pay for staying alive (win rate < 1)."""
-    from experiments.config import build_config
-    from experiments.settings import config_path
+    from experiments.config import build_config, config_path
 
     config = build_config(GridConfig, config_path("open_4goals"), None)
     config.beta = 0.05

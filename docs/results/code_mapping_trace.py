@@ -22,9 +22,9 @@ from pathlib import Path
 import numpy as np
 
 from experiments import evaluate_neural, train_neural
-from experiments.config import build_config
+from experiments.config import build_config, config_path
 from experiments.rundir import write_json
-from experiments.settings import NeuralConfig, config_path
+from experiments.settings import NeuralConfig
 
 OUT = Path("docs/results/code_mapping_trace.json")
 

@@ -17,9 +17,9 @@ from pathlib import Path
 import numpy as np
 
 from envs.maze import load_maze
-from experiments.config import build_config
+from experiments.config import build_config, config_path
 from experiments.rundir import write_json
-from experiments.settings import GridConfig, config_path
+from experiments.settings import GridConfig
 from uvfa.factorization import fit_uvfa, greedy_reach, landmark_bound, successor_steps
 
 CONFIGS = ("open_4goals", "four_rooms_4goals", "open_8goals", "four_rooms_8goals")
