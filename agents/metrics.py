@@ -29,11 +29,28 @@ def interpretability(
     episodes: list[Episode], posterior: SnippetPosterior, n_codes: int
 ) -> dict[str, float]:
     """Posterior accuracy and I(c; xi) on the snippets of ``episodes`` (tabular posterior),
-    with the most any posterior could reach on those same snippets."""
+    per step and per episode (:func:`per_episode_weights`), with the most any posterior could
+    reach on those same snippets."""
     states, actions, codes = snippets_of(episodes, posterior.window)
     tokens = posterior.tokens(states, actions)
     log_q = posterior.log_probs(tokens) if len(codes) else np.zeros((0, n_codes))
-    return {**information(log_q, codes, n_codes), **rollout_information(tokens, codes)}
+    weights = per_episode_weights([len(ep.states) for ep in episodes])
+    return {
+        **information(log_q, codes, n_codes),
+        "mutual_information_per_episode_nats": information(log_q, codes, n_codes, weights)[
+            "mutual_information_nats"
+        ],
+        **rollout_information(tokens, codes),
+    }
+
+
+def per_episode_weights(lengths: list[int]) -> np.ndarray:
+    """One weight per step that gives every episode the same total: snippets drawn by first
+    drawing an evaluated episode (a master decision, in fixed mode), then one of its steps.
+    Under it, p(c) is how often the master chose each code, not how long its episodes ran, so
+    a code whose goal is reached sooner no longer weighs less and H(c) = log K for a bijection
+    of goals to codes."""
+    return np.concatenate([np.full(n, 1.0 / n) for n in lengths if n]) if lengths else np.zeros(0)
 
 
 def rollout_information(tokens: np.ndarray, codes: np.ndarray) -> dict[str, float]:
@@ -64,13 +81,18 @@ def entropy_of(p: np.ndarray) -> float:
     return float(-(p * np.log(p)).sum())
 
 
-def information(log_q: np.ndarray, codes: np.ndarray, n_codes: int) -> dict[str, float]:
-    """Posterior accuracy and I(c; xi) ~= H(c) - CE(q), in nats, against its maximum log K."""
+def information(
+    log_q: np.ndarray, codes: np.ndarray, n_codes: int, weights: np.ndarray | None = None
+) -> dict[str, float]:
+    """Posterior accuracy and I(c; xi) ~= H(c) - CE(q), in nats, against its maximum log K:
+    a Barber-Agakov lower bound of the MI of the joint the snippets are drawn from, every step
+    alike or by ``weights`` (one per snippet, e.g. :func:`per_episode_weights`)."""
     if len(codes) == 0:
         return {"posterior_accuracy": 0.0, "mutual_information_nats": 0.0}
-    accuracy = float((log_q.argmax(axis=1) == codes).mean())
-    entropy = entropy_of(np.bincount(codes, minlength=n_codes) / len(codes))
-    cross_entropy = float(-log_q[np.arange(len(codes)), codes].mean())
+    w = np.ones(len(codes)) if weights is None else np.asarray(weights, dtype=np.float64)
+    accuracy = float(np.average(log_q.argmax(axis=1) == codes, weights=w))
+    entropy = entropy_of(np.bincount(codes, weights=w, minlength=n_codes) / w.sum())
+    cross_entropy = float(-np.average(log_q[np.arange(len(codes)), codes], weights=w))
     # signed: below 0 the posterior is worse than the code marginal (H(c) - CE < 0)
     return {"posterior_accuracy": accuracy, "mutual_information_nats": entropy - cross_entropy}
 

@@ -12,7 +12,14 @@ import numpy as np
 from stable_baselines3.common.base_class import BaseAlgorithm
 
 from agents.episode import Episode
-from agents.metrics import contingency, entropy_of, fingertip_motion, information, performance
+from agents.metrics import (
+    contingency,
+    entropy_of,
+    fingertip_motion,
+    information,
+    per_episode_weights,
+    performance,
+)
 from agents.neural import Hierarchy
 from envs.goal_env import MultiGoalEnv
 from experiments.settings import NeuralConfig
@@ -95,16 +102,25 @@ def measure(run: NeuralRun, episodes: list[Episode]) -> dict:
     """Performance and, for the hierarchy, posterior accuracy, I(c; xi) of ``episodes`` and
     its bound H(c): every step counts, so codes whose episodes end sooner weigh less, and H(c)
     falls below log K where episode lengths differ (a posterior that names every step's code
-    reaches H(c), not log K)."""
+    reaches H(c), not log K); and I(c; xi) per episode, every evaluated episode weighing the
+    same (:func:`agents.metrics.per_episode_weights`)."""
     row = performance(episodes)
     if run.hierarchical:
         snippets = np.concatenate([np.stack(ep.snippets) for ep in episodes])
         codes = np.concatenate([np.asarray(ep.codes) for ep in episodes])
         log_q = run.hierarchy.posterior.log_probs(snippets)
         row.update(information(log_q, codes, run.config.codes))
+        weights = per_episode_weights([len(ep.codes) for ep in episodes])
+        per_episode = information(log_q, codes, run.config.codes, weights)
+        row["mutual_information_per_episode_nats"] = per_episode["mutual_information_nats"]
         row["code_entropy_nats"] = entropy_of(np.bincount(codes) / len(codes))
     else:
-        row.update(posterior_accuracy=None, mutual_information_nats=None, code_entropy_nats=None)
+        row.update(
+            posterior_accuracy=None,
+            mutual_information_nats=None,
+            mutual_information_per_episode_nats=None,
+            code_entropy_nats=None,
+        )
     return row
 
 
@@ -130,6 +146,7 @@ def summary(run: NeuralRun) -> dict:
         "single_code_share": m["single_code_share"],
         "posterior_accuracy": m["posterior_accuracy"],
         "mutual_information_nats": m["mutual_information_nats"],
+        "mutual_information_per_episode_nats": m["mutual_information_per_episode_nats"],
         "mutual_information_max_nats": float(np.log(run.config.codes)),
         "code_entropy_nats": m["code_entropy_nats"],
         "code_goal_contingency": table.tolist(),

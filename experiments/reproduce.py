@@ -20,6 +20,7 @@ TRAIN_METRICS = (
     "single_code_share",
     "posterior_accuracy",
     "mi_over_log_k",
+    "mi_per_episode_over_log_k",
     "mi_ceiling_over_log_k",
     "wall_clock_s",
 )
@@ -51,6 +52,10 @@ def train_trial(trainer, config, run_dir: Path, job: dict, report=None):
     write_artifacts(training, summary, run_dir)
     mi, top = summary["mutual_information_nats"], summary["mutual_information_max_nats"]
     summary["mi_over_log_k"] = None if mi is None else mi / max(top, 1e-12)
+    per_episode = summary["mutual_information_per_episode_nats"]
+    summary["mi_per_episode_over_log_k"] = (
+        None if per_episode is None else per_episode / max(top, 1e-12)
+    )
     ceiling = summary.get("mutual_information_ceiling_nats")  # the grid's rollouts only
     summary["mi_ceiling_over_log_k"] = None if ceiling is None else ceiling / max(top, 1e-12)
     return training, summary

@@ -26,6 +26,7 @@ METRICS = (
     "train_win_rate",
     "single_code_share",
     "mi_over_log_k",
+    "mi_per_episode_over_log_k",
     "median_steps_to_goal",
     "steps_to_train_success_0_9",
     "steps_to_eval_success_0_9",

@@ -214,6 +214,7 @@ def grid_summary(training: GridTraining) -> dict:
         "single_code_share": measures["single_code_share"],
         "posterior_accuracy": measures["posterior_accuracy"],
         "mutual_information_nats": measures["mutual_information_nats"],
+        "mutual_information_per_episode_nats": measures["mutual_information_per_episode_nats"],
         "mutual_information_max_nats": float(np.log(training.config.codes)),
         "mutual_information_ceiling_nats": measures["mutual_information_ceiling_nats"],
         "code_entropy_nats": measures["code_entropy_nats"],

@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 
 from agents.episode import Episode
-from agents.metrics import information, rollout_information, snippets_of
+from agents.metrics import information, per_episode_weights, rollout_information, snippets_of
 from agents.params import TabularParams
 from agents.tabular import HierarchyRunner, TabularHierarchy, epsilon_greedy, sequential_rounds
 from envs.grid import BatchedGridMaze
@@ -65,6 +65,26 @@ def test_mutual_information_matches_the_analytic_value_and_is_signed():
     assert information(uniform, codes, k)["mutual_information_nats"] == pytest.approx(0.0)
     wrong = np.log(np.eye(k)[(codes + 1) % k] * 0.7 + 0.3 / k)  # worse than the prior
     assert information(wrong, codes, k)["mutual_information_nats"] < 0.0
+
+
+def test_per_episode_information_gives_every_episode_the_same_weight():
+    """Episodes of lengths 1 (code 0) and 3 (code 1), a posterior that names every code: per
+    step I = H(1/4, 3/4) < log 2; per episode the codes weigh the same, I = log 2. A coin flip
+    on the short episode and 0.75 on the long one: log 2 - (log 2 - log 0.75) / 2 by hand."""
+    codes = np.array([0, 1, 1, 1])
+    weights = per_episode_weights([1, 3])
+    assert weights == pytest.approx([1.0, 1 / 3, 1 / 3, 1 / 3])
+    perfect = np.log(np.eye(2)[codes] * (1 - 1e-12) + 1e-12 / 2)
+    h = -(0.25 * np.log(0.25) + 0.75 * np.log(0.75))
+    assert information(perfect, codes, 2)["mutual_information_nats"] == pytest.approx(h)
+    per_episode = information(perfect, codes, 2, weights)
+    assert per_episode["mutual_information_nats"] == pytest.approx(np.log(2))
+    assert per_episode["posterior_accuracy"] == 1.0
+    half = np.log(np.array([[0.5, 0.5]] + [[0.25, 0.75]] * 3))  # coin flip on the short one
+    expected = np.log(2) - 0.5 * (np.log(2) - np.log(0.75))
+    assert information(half, codes, 2, weights)["mutual_information_nats"] == pytest.approx(
+        expected
+    )
 
 
 def test_the_rollouts_ceiling_is_the_plug_in_information_of_their_snippets():
