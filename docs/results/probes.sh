@@ -22,6 +22,8 @@ probe four_rooms_4goals_beta0.01 5 --config four_rooms_4goals --beta 0.01
 probe four_rooms_4goals_beta0.15 5 --config four_rooms_4goals --beta 0.15
 probe four_rooms_4goals_beta0.2 5 --config four_rooms_4goals --beta 0.2
 probe four_rooms_4goals_beta0.3 5 --config four_rooms_4goals --beta 0.3
+probe four_rooms_8goals_beta0.15 5 --config four_rooms_8goals --beta 0.15
+probe four_rooms_8goals_beta0.2 5 --config four_rooms_8goals --beta 0.2
 probe nine_rooms_defaults 5 --maze nine_rooms --codes 8
 probe sixteen_rooms_defaults 5 --maze sixteen_rooms --codes 8
 python - "$out" <<'PY'
@@ -31,18 +33,19 @@ from experiments.rundir import write_json
 from experiments.stats import aggregate
 keys = ("train_win_rate", "single_code_share", "mutual_information_nats",
         "mutual_information_max_nats", "mutual_information_ceiling_nats", "env_steps")
+extra = ("mutual_information_per_episode_nats",)  # absent in probes run before it existed
 results = Path("docs/results/probes.json")
 out = json.loads(results.read_text()) if results.exists() else {}
 for probe in sorted(Path(sys.argv[1]).iterdir()):
     runs = [json.loads((d / "metrics.json").read_text()) for d in sorted(probe.iterdir())]
     out[probe.name] = {
-        "runs": [{k: r[k] for k in keys} for r in runs],
+        "runs": [{k: r[k] for k in (*keys, *extra) if k in r} for r in runs],
         "train_win_rate": aggregate([r["train_win_rate"] for r in runs]),
         **{
             f"{name}_over_log_k": aggregate(
                 [r[f"mutual_information{key}_nats"] / r["mutual_information_max_nats"] for r in runs]
             )
-            for name, key in (("mi", ""), ("mi_ceiling", "_ceiling"))
+            for name, key in (("mi", ""), ("mi_per_episode", "_per_episode"), ("mi_ceiling", "_ceiling"))
         },
     }
 write_json(results, dict(sorted(out.items())))
