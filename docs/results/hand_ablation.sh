@@ -20,6 +20,13 @@ row 3_dense_radii --config hand_dense_4goals --no-standardize-inputs --gamma 0.9
 row 4_standardized --config hand_dense_4goals --gamma 0.99
 row 5_gamma_0.9 --config hand_dense_4goals
 row 6_tqc --config hand_dense_tqc_4goals
+# one update-cost lever each on top of hand_dense_4goals (row 5): update-to-data 1 instead of
+# 0.5, batch 256 instead of 128, 256 x 256 networks instead of 64 x 64, 8 relabelled goals per
+# transition instead of 4
+row 7_utd_1 --config hand_dense_4goals --train-freq 1
+row 8_batch_256 --config hand_dense_4goals --batch-size 256
+row 9_width_256 --config hand_dense_4goals --net-arch 256 256
+row 10_her_goals_8 --config hand_dense_4goals --her-goals 8
 python - "$out" <<'PY'
 import json, sys
 from pathlib import Path
@@ -31,7 +38,11 @@ for run in sorted(Path(sys.argv[1]).iterdir()):
     rows = [json.loads(line) for line in (run / "metrics.jsonl").read_text().splitlines()]
     config = json.loads((run / "config.json").read_text())
     out[run.name] = {
-        "changed": {k: config[k] for k in ("algo", "reward", "dense_scale", "standardize_inputs", "gamma")},
+        "changed": {
+            k: config[k]
+            for k in ("algo", "reward", "dense_scale", "standardize_inputs", "gamma",
+                      "train_freq", "batch_size", "net_arch", "her_goals")
+        },
         "train_win_rate": summary["train_win_rate"],
         "best_train_win_rate": max(r["win_rate"] for r in rows),
         "steps_to_train_success_0_9": summary["steps_to_train_success_0_9"],
