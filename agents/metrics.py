@@ -34,13 +34,20 @@ def interpretability(
     states, actions, codes = snippets_of(episodes, posterior.window)
     tokens = posterior.tokens(states, actions)
     log_q = posterior.log_probs(tokens) if len(codes) else np.zeros((0, n_codes))
-    weights = per_episode_weights([len(ep.states) for ep in episodes])
+    lengths = [len(ep.states) for ep in episodes]
+    by_code = code_information(log_q, codes, n_codes, lengths)
+    return {**by_code, **rollout_information(tokens, codes)}
+
+
+def code_information(
+    log_q: np.ndarray, codes: np.ndarray, n_codes: int, lengths: list[int]
+) -> dict[str, float]:
+    """:func:`information` per step, and its MI per episode (``lengths``: the steps of each
+    episode the snippets come from, in order; :func:`per_episode_weights`)."""
+    per_episode = information(log_q, codes, n_codes, per_episode_weights(lengths))
     return {
         **information(log_q, codes, n_codes),
-        "mutual_information_per_episode_nats": information(log_q, codes, n_codes, weights)[
-            "mutual_information_nats"
-        ],
-        **rollout_information(tokens, codes),
+        "mutual_information_per_episode_nats": per_episode["mutual_information_nats"],
     }
 
 
@@ -50,7 +57,8 @@ def per_episode_weights(lengths: list[int]) -> np.ndarray:
     Under it, p(c) is how often the master chose each code, not how long its episodes ran, so
     a code whose goal is reached sooner no longer weighs less and H(c) = log K for a bijection
     of goals to codes."""
-    return np.concatenate([np.full(n, 1.0 / n) for n in lengths if n]) if lengths else np.zeros(0)
+    lengths = np.asarray(lengths, dtype=np.int64)
+    return np.repeat(1.0 / np.maximum(lengths, 1), lengths)
 
 
 def rollout_information(tokens: np.ndarray, codes: np.ndarray) -> dict[str, float]:

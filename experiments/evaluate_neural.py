@@ -13,11 +13,10 @@ from stable_baselines3.common.base_class import BaseAlgorithm
 
 from agents.episode import Episode
 from agents.metrics import (
+    code_information,
     contingency,
     entropy_of,
     fingertip_motion,
-    information,
-    per_episode_weights,
     performance,
 )
 from agents.neural import Hierarchy
@@ -103,16 +102,14 @@ def measure(run: NeuralRun, episodes: list[Episode]) -> dict:
     its bound H(c): every step counts, so codes whose episodes end sooner weigh less, and H(c)
     falls below log K where episode lengths differ (a posterior that names every step's code
     reaches H(c), not log K); and I(c; xi) per episode, every evaluated episode weighing the
-    same (:func:`agents.metrics.per_episode_weights`)."""
+    same (:func:`agents.metrics.code_information`)."""
     row = performance(episodes)
     if run.hierarchical:
         snippets = np.concatenate([np.stack(ep.snippets) for ep in episodes])
         codes = np.concatenate([np.asarray(ep.codes) for ep in episodes])
         log_q = run.hierarchy.posterior.log_probs(snippets)
-        row.update(information(log_q, codes, run.config.codes))
-        weights = per_episode_weights([len(ep.codes) for ep in episodes])
-        per_episode = information(log_q, codes, run.config.codes, weights)
-        row["mutual_information_per_episode_nats"] = per_episode["mutual_information_nats"]
+        lengths = [len(ep.codes) for ep in episodes]
+        row.update(code_information(log_q, codes, run.config.codes, lengths))
         row["code_entropy_nats"] = entropy_of(np.bincount(codes) / len(codes))
     else:
         row.update(

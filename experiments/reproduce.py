@@ -50,14 +50,10 @@ def train_trial(trainer, config, run_dir: Path, job: dict, report=None):
     )
     summary = trainer.run(training, run_dir, progress=False, on_row=report)
     write_artifacts(training, summary, run_dir)
-    mi, top = summary["mutual_information_nats"], summary["mutual_information_max_nats"]
-    summary["mi_over_log_k"] = None if mi is None else mi / max(top, 1e-12)
-    per_episode = summary["mutual_information_per_episode_nats"]
-    summary["mi_per_episode_over_log_k"] = (
-        None if per_episode is None else per_episode / max(top, 1e-12)
-    )
-    ceiling = summary.get("mutual_information_ceiling_nats")  # the grid's rollouts only
-    summary["mi_ceiling_over_log_k"] = None if ceiling is None else ceiling / max(top, 1e-12)
+    top = max(summary["mutual_information_max_nats"], 1e-12)
+    for name in ("", "_per_episode", "_ceiling"):  # the ceiling: the grid's rollouts only
+        value = summary.get(f"mutual_information{name}_nats")
+        summary[f"mi{name}_over_log_k"] = None if value is None else value / top
     return training, summary
 
 

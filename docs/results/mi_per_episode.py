@@ -28,19 +28,18 @@ OUT = Path("docs/results/mi_per_episode.json")
 def measure(run_dir: Path) -> dict:
     recorded = json.loads((run_dir / "metrics.json").read_text())
     training = load_run(run_dir)
-    summary = evaluate_neural.summary(training)
-    top = np.log(summary["codes"])
-    same = np.isclose(summary["mutual_information_nats"], recorded["mutual_information_nats"])
-    if not same:
+    m = evaluate_neural.measure(training, evaluate_neural.evaluation(training))
+    top = np.log(training.config.codes)
+    if not np.isclose(m["mutual_information_nats"], recorded["mutual_information_nats"]):
         raise SystemExit(f"{run_dir}: the re-run evaluation differs from metrics.json")
     return {
         "run_dir": str(run_dir),
-        "env_steps": summary["env_steps"],
-        "train_win_rate": summary["train_win_rate"],
-        "posterior_accuracy": summary["posterior_accuracy"],
-        "mi_over_log_k": summary["mutual_information_nats"] / top,
-        "mi_per_episode_over_log_k": summary["mutual_information_per_episode_nats"] / top,
-        "code_entropy_over_log_k": summary["code_entropy_nats"] / top,
+        "env_steps": training.env_steps,
+        "train_win_rate": m["win_rate"],
+        "posterior_accuracy": m["posterior_accuracy"],
+        "mi_over_log_k": m["mutual_information_nats"] / top,
+        "mi_per_episode_over_log_k": m["mutual_information_per_episode_nats"] / top,
+        "code_entropy_over_log_k": m["code_entropy_nats"] / top,
     }
 
 
