@@ -64,16 +64,18 @@ class TabularHierarchy:
         """(n, K) master values of deciding at state s for goal g while following ``held``."""
         return self.master_q[cp, s, self.goal_slot[g], held]
 
-    def worker_update(self, cp, s, c, a, reward, s_next, terminated, p: TabularParams) -> None:
+    def worker_update(
+        self, cp, s, c, a, reward, s_next, terminated, gamma: float, lr: float
+    ) -> None:
         """One Q-learning step per transition (copy, state, code, action) -> next state, in
         batch order: a transition repeating an earlier one's entry waits for the next round,
         so every transition counts (a fancy-index write keeps one per entry)."""
         q = self.worker_q
         for i in sequential_rounds(np.ravel_multi_index((cp, s, c, a), q.shape)):
             boot = q[cp[i], s_next[i], c[i]].max(axis=1) * (1.0 - terminated[i])
-            target = reward[i] + p.gamma * boot
+            target = reward[i] + gamma * boot
             q_sa = q[cp[i], s[i], c[i], a[i]]
-            q[cp[i], s[i], c[i], a[i]] = q_sa + p.worker_lr * (target - q_sa)
+            q[cp[i], s[i], c[i], a[i]] = q_sa + lr * (target - q_sa)
         np.add.at(self.worker_visits, (cp, s, c, a), 1)
 
     def master_update(self, segments: tuple, lr: float, gamma: float) -> None:
@@ -279,8 +281,10 @@ class HierarchyRunner:
         learn_master: bool = True,
         resample_goals: bool = True,
         active: np.ndarray | None = None,
+        worker_lr: float | None = None,
     ) -> np.ndarray:
         """Advance every env by one step; returns the mask of envs whose episode ended.
+        ``worker_lr``: the worker's step size now (default ``params.worker_lr``).
 
         Envs outside ``active`` still move but neither learn nor report episodes (the
         generalisation protocol uses this to give every goal exactly one episode per round).
@@ -301,7 +305,8 @@ class HierarchyRunner:
         if learn_worker:
             i = np.flatnonzero(live)
             moved = (self.copy, states, self.codes, actions, terms.total, nxt, terminated)
-            self.agent.worker_update(*(v[i] for v in moved), self.params)
+            lr = self.params.worker_lr if worker_lr is None else worker_lr
+            self.agent.worker_update(*(v[i] for v in moved), self.params.gamma, lr)
         self.seg.add(terms.master, self.params.gamma)
         run.add(states, actions, self.codes, terms)
         done = terminated | truncated

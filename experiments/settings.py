@@ -48,9 +48,16 @@ class GridConfig(TabularParams):
     )
     eps_start: float = param(1.0, "worker exploration at the start", low=0.0, high=1.0)
     eps_end: float = param(0.02, "worker exploration after the decay", low=0.0, high=1.0)
+    worker_lr_end: float = param(
+        0.1,
+        "worker step size after the decay (adapting to a new goal starts again at worker_lr)",
+        low=0.0,
+        high=1.0,
+        low_open=True,
+    )
     eps_decay_fraction: float = param(
         0.6,
-        "share of training over which worker exploration decays",
+        "share of training over which worker exploration and step size decay",
         low=0.0,
         high=1.0,
         low_open=True,

@@ -130,13 +130,24 @@ class GridTraining:
         solved = len(recent) == k > 0 and all(row["win_rate"] == 1.0 for row in recent)
         return solved or self.iteration >= self.step_cap
 
-    def epsilon(self) -> float:
+    def _decayed(self, start: float, end: float) -> float:
+        """Linear from ``start`` to ``end`` over the first ``eps_decay_fraction`` of the cap."""
         c = self.config
         frac = min(1.0, self.iteration / max(1.0, c.eps_decay_fraction * self.step_cap))
-        return c.eps_start + frac * (c.eps_end - c.eps_start)
+        return start + frac * (end - start)
+
+    def epsilon(self) -> float:
+        return self._decayed(self.config.eps_start, self.config.eps_end)
+
+    def worker_lr(self) -> float:
+        """The worker's step size decays with its exploration: at a constant 0.5 the values
+        keep chasing the moving posterior term, and a greedy path that loops in a shared
+        doorway at one evaluation and not the next left a training goal unreached at the step
+        cap in 1 of seeds 5-9 on four_rooms_4goals and 4 of them on four_rooms_8goals."""
+        return self._decayed(self.config.worker_lr, self.config.worker_lr_end)
 
     def train_iteration(self) -> None:
-        self.runner.step(self.config.master_eps, self.epsilon())
+        self.runner.step(self.config.master_eps, self.epsilon(), worker_lr=self.worker_lr())
         if self.iteration % self.config.posterior_every == 0 and self.trainer.size > 0:
             self._posterior_losses.append(self.trainer.train_step())
         self._window_returns.extend(ep.returns for ep in self.runner.take_episodes())

@@ -16,13 +16,38 @@ OPEN = "#####\n#S..#\n#...#\n#..G#\n#####"
 
 def test_every_repeated_worker_transition_is_applied_in_turn():
     agent = TabularHierarchy(4, 4, 2, 1)
-    p = TabularParams(gamma=0.9, worker_lr=0.5)
     n = 32  # 32 envs making the same move from the same state with the same code
     same = np.zeros(n, dtype=np.int64)
-    agent.worker_update(same, same, same, same, np.ones(n), same + 1, np.ones(n), p)
+    agent.worker_update(same, same, same, same, np.ones(n), same + 1, np.ones(n), 0.9, 0.5)
     # sequentially: q <- q + 0.5 (1 - q), 32 times from 0
     assert agent.worker_q[0, 0, 0, 0] == pytest.approx(1 - 0.5**n)
     assert agent.worker_visits.sum() == n
+
+
+def test_training_decays_the_worker_step_size_and_the_runner_applies_it():
+    """worker_lr at the start, worker_lr_end from the end of the exploration decay on; one
+    step's update moves Q by exactly that share of its error."""
+    from experiments.settings import GridConfig
+    from experiments.train_grid import GridTraining
+
+    training = GridTraining(GridConfig(maze="open", steps=400, worker_lr=0.5, worker_lr_end=0.1))
+    assert training.worker_lr() == 0.5
+    training.iteration = int(training.config.eps_decay_fraction * training.step_cap) // 2
+    assert training.worker_lr() == pytest.approx(0.3)
+    training.iteration = training.step_cap
+    assert training.worker_lr() == pytest.approx(0.1)
+
+    spec = MazeSpec.from_text(OPEN)
+    agent = TabularHierarchy(spec.n_states, spec.n_states, 4, 1, 1.0, 1.0)
+    env = BatchedGridMaze(spec, 1, max_episode_steps=50)
+    params = TabularParams(codes=1, beta=0.0, gamma=0.9, worker_lr=0.5)
+    goal = spec.index(spec.goals[0])
+    runner = HierarchyRunner(agent, env, params, None, np.random.default_rng(0), [goal])
+    start = spec.index(spec.starts[0])
+    runner.step(0.0, 0.0, worker_lr=0.25)
+    moved = agent.worker_visits[0, start, 0].argmax()
+    # reward 0 away from the goal, bootstrap 0.9 * 1.0 (optimistic): 1 + 0.25 (0.9 - 1)
+    assert agent.worker_q[0, start, 0, moved] == pytest.approx(0.975)
 
 
 def test_every_repeated_master_segment_is_applied_and_the_target_is_smdp():

@@ -1,6 +1,7 @@
 #!/usr/bin/env bash
 # Single-setting probes quoted in the README, 5 seeds each (the study mazes with the previous
-# grid defaults and other betas, re-select, the large built-in mazes with the defaults), written to
+# grid defaults and other betas, re-select, seeds 5-9 with and without the worker's step-size
+# decay, the large built-in mazes with the defaults), written to
 # docs/results/probes.json. Run from the repository
 # root with the venv active:
 #   bash docs/results/probes.sh              # every probe
@@ -8,10 +9,11 @@
 set -euo pipefail
 out=$(mktemp -d)
 only=" $* "
-probe() {  # name, seeds, then `ihrl train grid` arguments
-  local name=$1 seeds=$2; shift 2
+probe() {  # name, seeds (N: 0 to N-1; A:B: A to B-1), then `ihrl train grid` arguments
+  local name=$1 first=0 end=$2; shift 2
+  [[ "$end" == *:* ]] && first=${end%:*} end=${end#*:}
   [[ "$only" == "  " || "$only" == *" $name "* ]] || return 0
-  for ((s = 0; s < seeds; s++)); do
+  for ((s = first; s < end; s++)); do
     ihrl train grid "$@" --seed "$s" --out "$out/$name/seed$s" --no-progress > /dev/null
   done
 }
@@ -24,6 +26,10 @@ probe four_rooms_4goals_beta0.2 5 --config four_rooms_4goals --beta 0.2
 probe four_rooms_4goals_beta0.3 5 --config four_rooms_4goals --beta 0.3
 probe four_rooms_8goals_beta0.15 5 --config four_rooms_8goals --beta 0.15
 probe four_rooms_8goals_beta0.2 5 --config four_rooms_8goals --beta 0.2
+probe four_rooms_4goals_seeds5to9 5:10 --config four_rooms_4goals
+probe four_rooms_8goals_seeds5to9 5:10 --config four_rooms_8goals
+probe four_rooms_4goals_seeds5to9_constant_lr 5:10 --config four_rooms_4goals --worker-lr-end 0.5
+probe four_rooms_8goals_seeds5to9_constant_lr 5:10 --config four_rooms_8goals --worker-lr-end 0.5
 probe nine_rooms_defaults 5 --maze nine_rooms --codes 8
 probe sixteen_rooms_defaults 5 --maze sixteen_rooms --codes 8
 python - "$out" <<'PY'
