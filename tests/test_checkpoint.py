@@ -90,14 +90,11 @@ def legacy_pickle(run, marker):
     ],
 )
 def test_a_crafted_or_foreign_grid_checkpoint_runs_nothing_and_exits_2(
-    grid_run_copy, tmp_path, capsys, damage, words
+    grid_run_copy, tmp_path, refused, damage, words
 ):
     marker = tmp_path / "pwned"
     damage(grid_run_copy, marker)
-    capsys.readouterr()
-    assert main(["record", str(grid_run_copy), "--episodes", "2"]) == 2
-    err = capsys.readouterr().err.strip()
-    assert words in err and "\n" not in err and "Traceback" not in err
+    refused(["record", str(grid_run_copy), "--episodes", "2"], words)
     assert not marker.exists()
     assert not list(grid_run_copy.glob("*.rrd"))
 

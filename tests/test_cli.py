@@ -18,10 +18,8 @@ def test_mazes_prints_layouts(capsys):
     assert "#S..#" in capsys.readouterr().out
 
 
-def test_unknown_layout_is_a_one_line_error_with_exit_2(capsys):
-    assert main(["mazes", "nope"]) == 2
-    err = capsys.readouterr().err.strip()
-    assert "unknown maze 'nope'" in err and "\n" not in err
+def test_unknown_layout_is_a_one_line_error_with_exit_2(refused):
+    refused(["mazes", "nope"], "unknown maze 'nope'")
 
 
 def test_console_script_runs():
@@ -42,11 +40,8 @@ def test_console_script_runs():
         ("#####\n#S#G#\n#####\n", "cannot be reached"),
     ],
 )
-def test_malformed_maze_files_exit_2_from_the_cli(tmp_path, capsys, text, words):
+def test_malformed_maze_files_exit_2_from_the_cli(tmp_path, refused, text, words):
     maze = tmp_path / "bad.txt"
     maze.write_text(text)
     out = tmp_path / "run"
-    assert main(["train", "grid", "--maze", str(maze), "--out", str(out), "--no-progress"]) == 2
-    err = capsys.readouterr().err.strip()
-    assert words in err and "\n" not in err
-    assert not out.exists()
+    refused(["train", "grid", "--maze", str(maze), "--out", str(out), "--no-progress"], words, out)

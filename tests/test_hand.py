@@ -87,19 +87,17 @@ def test_hand_smoke_run_writes_a_complete_run_directory(tmp_path):
     assert (out / "trajectories.rrd").stat().st_size > 0
 
 
-def test_hand_bad_codes_exit_2(tmp_path, capsys):
-    assert main(["train", "hand", "--codes", "0", "--out", str(tmp_path / "r")]) == 2
-    assert "codes must be >= 1" in capsys.readouterr().err
+def test_hand_bad_codes_exit_2(tmp_path, refused):
+    out = tmp_path / "r"
+    refused(["train", "hand", "--codes", "0", "--out", str(out)], "codes must be >= 1", out)
 
 
 NAN_GOAL = "[" + ", ".join(["nan"] * 15) + "]"
 
 
 @pytest.mark.parametrize(("goal", "match"), [("[0.1, 0.2]", "15 numbers"), (NAN_GOAL, "finite")])
-def test_hand_bad_goal_in_a_config_file_exit_2(tmp_path, capsys, goal, match):
+def test_hand_bad_goal_in_a_config_file_exit_2(tmp_path, refused, goal, match):
     config = tmp_path / "bad.toml"
     config.write_text(f"train_goals = [{goal}]\n")
     out = tmp_path / "r"
-    assert main(["train", "hand", "--config", str(config), "--out", str(out)]) == 2
-    err = capsys.readouterr().err.strip()
-    assert match in err and "\n" not in err and not out.exists()
+    refused(["train", "hand", "--config", str(config), "--out", str(out)], match, out)

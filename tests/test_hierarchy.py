@@ -130,19 +130,16 @@ def test_run_directory_is_complete(tmp_path):
         (["--config", "no_such_config"], "unknown config"),
     ],
 )
-def test_bad_training_input_exits_2_and_writes_nothing(tmp_path, capsys, argv, words):
+def test_bad_training_input_exits_2_and_writes_nothing(tmp_path, refused, argv, words):
     out = tmp_path / "never"
-    assert main(["train", "grid", "--out", str(out), "--no-progress", *argv]) == 2
-    err = capsys.readouterr().err.strip()
-    assert words in err and "\n" not in err
-    assert not out.exists()
+    refused(["train", "grid", "--out", str(out), "--no-progress", *argv], words, out)
 
 
-def test_unknown_config_key_in_file(tmp_path, capsys):
+def test_unknown_config_key_in_file(tmp_path, refused):
     cfg = tmp_path / "bad.toml"
     cfg.write_text('maze = "open"\nlearning_rate = 0.1\n')
-    assert main(["train", "grid", "--config", str(cfg), "--out", str(tmp_path / "x")]) == 2
-    assert "unknown config key 'learning_rate'" in capsys.readouterr().err
+    out = tmp_path / "x"
+    refused(["train", "grid", "--config", str(cfg), "--out", str(out)], "unknown config key", out)
 
 
 def test_a_config_based_on_another_says_only_what_it_changes(tmp_path):
@@ -172,14 +169,11 @@ def test_a_config_based_on_another_says_only_what_it_changes(tmp_path):
         ("base = 3\n", "base must be a config name or file"),
     ],
 )
-def test_a_bad_config_base_is_one_line_and_exit_2(tmp_path, capsys, text, words):
+def test_a_bad_config_base_is_one_line_and_exit_2(tmp_path, refused, text, words):
     cfg = tmp_path / "loop.toml"
     cfg.write_text(text)
     out = tmp_path / "never"
-    assert main(["train", "grid", "--config", str(cfg), "--out", str(out)]) == 2
-    err = capsys.readouterr().err.strip()
-    assert words in err and "\n" not in err
-    assert not out.exists()
+    refused(["train", "grid", "--config", str(cfg), "--out", str(out)], words, out)
 
 
 def test_greedy_training_is_deterministic_given_state():

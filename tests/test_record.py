@@ -84,18 +84,15 @@ def test_neural_arena_recording(arena_run, tmp_path):
     assert len(episodes) == 3
 
 
-def test_bad_record_input_is_exit_2_with_nothing_written(grid_run, tmp_path, capsys):
-    assert main(["record", str(tmp_path / "nope")]) == 2
-    assert "not a run directory" in capsys.readouterr().err
+def test_bad_record_input_is_exit_2_with_nothing_written(grid_run, tmp_path, refused):
+    refused(["record", str(tmp_path / "nope")], "not a run directory")
     half = tmp_path / "half"
     half.mkdir()
     (half / "config.json").write_text(json.dumps({"world": "point-maze"}))
-    assert main(["record", str(half)]) == 2
-    assert "no manifest.json" in capsys.readouterr().err
+    refused(["record", str(half)], "no manifest.json")
     blocker = tmp_path / "file"
     blocker.write_text("")
-    assert main(["record", str(grid_run), "--out", str(blocker / "x.rrd")]) == 2
-    assert "cannot write" in capsys.readouterr().err
+    refused(["record", str(grid_run), "--out", str(blocker / "x.rrd")], "cannot write")
     assert not list(tmp_path.rglob("*.rrd")) and not list(grid_run.glob("*.rrd"))
 
 

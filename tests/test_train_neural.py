@@ -152,17 +152,13 @@ def test_save_then_load_gives_identical_actions_and_codes(tmp_path):
         (["point-arena", "--steps", "1500"], "multiple of eval_every"),
     ],
 )
-def test_bad_input_is_one_line_exit_2_and_writes_nothing(tmp_path, capsys, argv, message):
+def test_bad_input_is_one_line_exit_2_and_writes_nothing(tmp_path, refused, argv, message):
     out = tmp_path / "run"
-    assert main(["train", *argv, "--out", str(out), "--no-progress"]) == 2
-    err = capsys.readouterr().err.strip()
-    assert message in err and "\n" not in err
-    assert not out.exists()
+    refused(["train", *argv, "--out", str(out), "--no-progress"], message, out)
 
 
-def test_resume_of_a_directory_that_is_not_a_run_fails_cleanly(tmp_path, capsys):
-    assert main(["train", "point-maze", "--resume", str(tmp_path)]) == 2
-    assert "not an ihrl run directory" in capsys.readouterr().err
+def test_resume_of_a_directory_that_is_not_a_run_fails_cleanly(tmp_path, refused):
+    refused(["train", "point-maze", "--resume", str(tmp_path)], "not an ihrl run directory")
 
 
 def test_heldout_adaptation_writes_a_curve_per_heldout_goal(arena_run, tmp_path):
@@ -206,15 +202,15 @@ def test_ddpg_worker_recurrent_posterior_and_goal_conditioned_worker_run(tmp_pat
         assert all(r["train_return_env"] < 0 for r in rows if r["train_episodes"])
 
 
-def test_device_cuda_without_a_gpu_is_a_one_line_error(tmp_path, capsys):
+def test_device_cuda_without_a_gpu_is_a_one_line_error(tmp_path, refused):
     import torch
 
     if torch.cuda.is_available():
         pytest.skip("this machine has a GPU")
     out = tmp_path / "run"
-    assert main(["train", "point-arena", "--device", "cuda", "--out", str(out)]) == 2
-    assert "torch sees no GPU" in capsys.readouterr().err
-    assert not out.exists()
+    refused(
+        ["train", "point-arena", "--device", "cuda", "--out", str(out)], "torch sees no GPU", out
+    )
 
 
 def test_same_seed_gives_identical_metrics(tmp_path):
