@@ -48,9 +48,10 @@ class GridConfig(TabularParams):
     )
     eps_start: float = param(1.0, "worker exploration at the start", low=0.0, high=1.0)
     eps_end: float = param(0.02, "worker exploration after the decay", low=0.0, high=1.0)
-    worker_lr_end: float = param(
-        0.1,
-        "worker step size after the decay (adapting to a new goal starts again at worker_lr)",
+    worker_lr_decay: float = param(
+        1.0,
+        "worker step size after the decay, as a share of worker_lr (1: constant; adapting to "
+        "a new goal starts again at worker_lr)",
         low=0.0,
         high=1.0,
         low_open=True,

@@ -140,11 +140,13 @@ class GridTraining:
         return self._decayed(self.config.eps_start, self.config.eps_end)
 
     def worker_lr(self) -> float:
-        """The worker's step size decays with its exploration: at a constant 0.5 the values
-        keep chasing the moving posterior term, and a greedy path that loops in a shared
-        doorway at one evaluation and not the next left a training goal unreached at the step
-        cap in 1 of seeds 5-9 on four_rooms_4goals and 4 of them on four_rooms_8goals."""
-        return self._decayed(self.config.worker_lr, self.config.worker_lr_end)
+        """The worker's step size, decayed with its exploration by ``worker_lr_decay``: where
+        a large beta makes the posterior term move (four rooms, beta 0.15), values at a constant
+        0.5 keep chasing it, and a greedy path that looped in a shared doorway at one
+        evaluation and not the next left a training goal unreached at the step cap in 1 of
+        seeds 5-9 on four_rooms_4goals and 4 of them on four_rooms_8goals."""
+        lr = self.config.worker_lr
+        return self._decayed(lr, lr * self.config.worker_lr_decay)
 
     def train_iteration(self) -> None:
         self.runner.step(self.config.master_eps, self.epsilon(), worker_lr=self.worker_lr())

@@ -25,12 +25,12 @@ def test_every_repeated_worker_transition_is_applied_in_turn():
 
 
 def test_training_decays_the_worker_step_size_and_the_runner_applies_it():
-    """worker_lr at the start, worker_lr_end from the end of the exploration decay on; one
-    step's update moves Q by exactly that share of its error."""
+    """worker_lr at the start, worker_lr * worker_lr_decay from the end of the exploration
+    decay on; one step's update moves Q by exactly that share of its error."""
     from experiments.settings import GridConfig
     from experiments.train_grid import GridTraining
 
-    training = GridTraining(GridConfig(maze="open", steps=400, worker_lr=0.5, worker_lr_end=0.1))
+    training = GridTraining(GridConfig(maze="open", steps=400, worker_lr=0.5, worker_lr_decay=0.2))
     assert training.worker_lr() == 0.5
     training.iteration = int(training.config.eps_decay_fraction * training.step_cap) // 2
     assert training.worker_lr() == pytest.approx(0.3)

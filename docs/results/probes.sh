@@ -28,10 +28,12 @@ probe four_rooms_8goals_beta0.15 5 --config four_rooms_8goals --beta 0.15
 probe four_rooms_8goals_beta0.2 5 --config four_rooms_8goals --beta 0.2
 probe four_rooms_4goals_seeds5to9 5:10 --config four_rooms_4goals
 probe four_rooms_8goals_seeds5to9 5:10 --config four_rooms_8goals
-probe four_rooms_4goals_seeds5to9_constant_lr 5:10 --config four_rooms_4goals --worker-lr-end 0.5
-probe four_rooms_8goals_seeds5to9_constant_lr 5:10 --config four_rooms_8goals --worker-lr-end 0.5
+probe four_rooms_4goals_seeds5to9_constant_lr 5:10 --config four_rooms_4goals --worker-lr-decay 1
+probe four_rooms_8goals_seeds5to9_constant_lr 5:10 --config four_rooms_8goals --worker-lr-decay 1
 probe nine_rooms_defaults 5 --maze nine_rooms --codes 8
 probe sixteen_rooms_defaults 5 --maze sixteen_rooms --codes 8
+probe nine_rooms_lr_decay0.2 5 --maze nine_rooms --codes 8 --worker-lr-decay 0.2
+probe sixteen_rooms_lr_decay0.2 5 --maze sixteen_rooms --codes 8 --worker-lr-decay 0.2
 python - "$out" <<'PY'
 import json, sys
 from pathlib import Path
