@@ -36,6 +36,10 @@ def test_training_decays_the_worker_step_size_and_the_runner_applies_it():
     assert training.worker_lr() == pytest.approx(0.3)
     training.iteration = training.step_cap
     assert training.worker_lr() == pytest.approx(0.1)
+    seen, step = [], training.runner.step  # and training hands it to the runner
+    training.runner.step = lambda *a, **k: seen.append(k.get("worker_lr")) or step(*a, **k)
+    training.train_iteration()
+    assert seen == [pytest.approx(0.1)]
 
     spec = MazeSpec.from_text(OPEN)
     agent = TabularHierarchy(spec.n_states, spec.n_states, 4, 1, 1.0, 1.0)
