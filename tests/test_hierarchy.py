@@ -139,7 +139,8 @@ def test_unknown_config_key_in_file(tmp_path, refused):
     cfg = tmp_path / "bad.toml"
     cfg.write_text('maze = "open"\nlearning_rate = 0.1\n')
     out = tmp_path / "x"
-    refused(["train", "grid", "--config", str(cfg), "--out", str(out)], "unknown config key", out)
+    argv = ["train", "grid", "--config", str(cfg), "--out", str(out)]
+    refused(argv, "unknown config key 'learning_rate'", out)
 
 
 def test_a_config_based_on_another_says_only_what_it_changes(tmp_path):
