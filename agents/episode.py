@@ -27,7 +27,7 @@ class Episode:
     states: list[int] = field(default_factory=list)
     actions: list[int] = field(default_factory=list)
     positions: list[np.ndarray] = field(default_factory=list)
-    snippets: list[np.ndarray] = field(default_factory=list)
+    snippets: np.ndarray | None = None  # (steps, L, D), set when the episode ends
     env: int = 0  # which of the batched envs ran it
     optimal_length: int | None = None  # BFS steps from the start, where known
 

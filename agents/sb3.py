@@ -115,7 +115,7 @@ class CodeConditionedEnv(gym.Wrapper):
     def reset(self, *, seed: int | None = None, options: dict | None = None):
         obs, info = self.env.reset(seed=seed, options=options)
         h = self.hierarchy
-        self._window = np.zeros((h.params.window, h.token_size), dtype=np.float32)
+        self._tokens = self._token_rows(64)
         self._obs, self._t = obs, 0
         forced = (options or {}).get("code")
         x = master_input(obs, h.params.codes, h.params.codes)  # following no code yet
@@ -130,6 +130,21 @@ class CodeConditionedEnv(gym.Wrapper):
         if not self.explore:  # evaluation episodes keep the path, for figures and recordings
             self._episode.positions.append(np.asarray(obs["achieved_goal"]).copy())
         return self._worker_obs(obs), info
+
+    def _token_rows(self, steps: int) -> np.ndarray:
+        """The episode's snippet tokens: L - 1 zero rows (before the start), then one row per
+        step, its valid flag set ahead. Step t's snippet is the view of rows t .. t + L - 1;
+        rows are written once, so every view handed out stays what it was."""
+        p = self.hierarchy.params
+        rows = np.zeros((p.window - 1 + steps, self.hierarchy.token_size), dtype=np.float32)
+        rows[p.window - 1 :, -1] = 1.0
+        return rows
+
+    def snippets(self, start: int, stop: int) -> np.ndarray:
+        """(stop - start, L, D) snippets of steps start .. stop - 1 of the running episode."""
+        window = self.hierarchy.params.window
+        steps = np.lib.stride_tricks.sliding_window_view(self._tokens, window, axis=0)
+        return steps[start:stop].transpose(0, 2, 1).copy()
 
     def _close_segment(self, obs: dict, terminal: bool) -> np.ndarray:
         """Queue the running segment for the master; returns its input at ``obs``."""
@@ -146,27 +161,29 @@ class CodeConditionedEnv(gym.Wrapper):
         posterior recognises where they are used (which binds one code to one goal)."""
         if self.hierarchy.params.beta == 0.0:
             return 0.0
-        snippets = np.stack(self._episode.snippets[-seg.steps :])
+        snippets = self.snippets(self._t - seg.steps, self._t)
         bonus = self.hierarchy.intrinsic_reward(snippets, np.full(seg.steps, seg.code))
         return float(np.sum(self.hierarchy.params.master_gamma ** np.arange(seg.steps) * bonus))
 
-    def _next_window(self, action) -> np.ndarray:
-        """A new (L, D) window: the old one shifted by a step, then (achieved goal, action, 1)."""
-        window = np.empty_like(self._window)
-        window[:-1] = self._window[1:]
-        token, g = window[-1], self._goal_dim
+    def _next_snippet(self, action) -> np.ndarray:
+        """Write this step's token (achieved goal, action; the flag is set) and return the
+        (L, D) snippet ending with it."""
+        t, window = self._t, self.hierarchy.params.window
+        if t + window > len(self._tokens):  # grow: old views keep the old rows
+            grown = self._token_rows(2 * (len(self._tokens) - window + 1))
+            grown[: len(self._tokens)] = self._tokens
+            self._tokens = grown
+        token, g = self._tokens[t + window - 1], self._goal_dim
         token[:g] = self._obs["achieved_goal"]
         if self._discrete:
-            token[g:-1] = 0.0
             token[g + int(action)] = 1.0
         else:
             token[g:-1] = action
-        token[-1] = 1.0
-        return window
+        return self._tokens[t : t + window]
 
     def step(self, action):
         h, p = self.hierarchy, self.hierarchy.params
-        self._window = snippet = self._next_window(action)  # never mutated afterwards
+        snippet = self._next_snippet(action)
         obs, env_reward, terminated, truncated, info = self.env.step(action)
         env_reward, code = float(env_reward), self._code
         planner = -1.0 if code != self._prev_code else 0.0
@@ -183,7 +200,6 @@ class CodeConditionedEnv(gym.Wrapper):
         returns = ep.returns
         returns["env"] += env_reward
         returns["planner"] += planner
-        ep.snippets.append(snippet)
         ep.codes.append(code)
         if not self.explore:  # per-step records for figures and recordings only
             ep.positions.append(np.asarray(obs["achieved_goal"]).copy())
@@ -193,6 +209,7 @@ class CodeConditionedEnv(gym.Wrapper):
             # fixed mode: a truncated episode is over for the master too (see agents.tabular)
             self._close_segment(obs, terminated or (truncated and p.code_mode == "fixed"))
             ep.success, ep.length = bool(info.get("is_success", terminated)), self._t
+            ep.snippets = self.snippets(0, self._t)
             self.finished.append(ep)
         elif p.code_mode == "reselect" and self._t % p.reselect_every == 0:
             x = self._close_segment(obs, False)
@@ -245,7 +262,7 @@ class IntrinsicReplayBuffer(DictReplayBuffer):
         shape = (self.buffer_size, self.n_envs)
         self.snippets = np.zeros((*shape, *snippet_shape), dtype=np.float32)
         self.env_rewards = np.zeros(shape, dtype=np.float32)
-        self.planner_rewards = np.zeros(shape, dtype=np.float32)
+        self.worker_rewards = np.zeros(shape, dtype=np.float32)  # env + lambda * planner
         self.next_achieved = np.zeros((*shape, goal_dim), dtype=np.float32)
         self.ep_start = np.zeros(shape, dtype=np.int64)
         self.ep_length = np.zeros(shape, dtype=np.int64)  # 0 while running or overwritten
@@ -282,6 +299,11 @@ class IntrinsicReplayBuffer(DictReplayBuffer):
         goal = np.argmax(hits[np.minimum(next_hit, length - 1)], axis=1)
         self.reached[rows, e] = np.where(next_hit < length, goal, -1)
 
+    def planner_terms(self, pos: np.ndarray, e: np.ndarray) -> np.ndarray:
+        """lambda * planner of transitions (pos, e): the stored reward less the env's, in
+        float32 as both are stored."""
+        return self.worker_rewards[pos, e] - self.env_rewards[pos, e]
+
     @property
     def codes(self) -> np.ndarray:
         """(buffer, envs) codes that acted: the observations' own, stored once."""
@@ -289,8 +311,8 @@ class IntrinsicReplayBuffer(DictReplayBuffer):
 
     def add(self, obs, next_obs, action, reward, done, infos) -> None:
         """Also: the worker bootstraps under the code that acted (each code's worker is its
-        own option; a re-selection is the master's business), as on the grid."""
-        next_obs = {**next_obs, "code": obs["code"]}
+        own option; a re-selection is the master's business), as on the grid. Runs once per
+        env step, so every line here is one numpy write."""
         pos = self.pos
         for e, info in enumerate(infos):
             if self.ep_length[pos, e]:  # overwriting an old episode: retire all of it
@@ -299,17 +321,20 @@ class IntrinsicReplayBuffer(DictReplayBuffer):
             self.snippets[pos, e] = info["snippet"]
             self.env_rewards[pos, e] = info["env_reward"]
             self.next_achieved[pos, e] = info["achieved_goal"].reshape(-1)
-        self.planner_rewards[pos] = reward - self.env_rewards[pos]
+        self.worker_rewards[pos] = reward
         self.ep_start[pos] = self._current_ep_start
         super().add(obs, next_obs, action, pos * self.n_envs + self._env_ids, done, infos)
-        if not done.any():
-            return
-        for e in np.flatnonzero(done):
-            start = self._current_ep_start[e]
-            length = (self.pos - start) % self.buffer_size or self.buffer_size
-            self.ep_length[np.arange(start, start + length) % self.buffer_size, e] = length
-            self._mark_reached(start, length, e)
-            self._current_ep_start[e] = self.pos
+        self.next_observations["code"][pos] = self.observations["code"][pos]
+        for e in range(self.n_envs):
+            if done[e]:
+                self._end_episode(e)
+
+    def _end_episode(self, e: int) -> None:
+        start = self._current_ep_start[e]
+        length = (self.pos - start) % self.buffer_size or self.buffer_size
+        self.ep_length[np.arange(start, start + length) % self.buffer_size, e] = length
+        self._mark_reached(start, length, e)
+        self._current_ep_start[e] = self.pos
 
     def _get_samples(self, batch_inds, env=None):
         samples = super()._get_samples(batch_inds, env)
@@ -328,7 +353,7 @@ class IntrinsicReplayBuffer(DictReplayBuffer):
             relabel[:] = False
             relabel[rows] = True
             samples = self._with_codes(samples, codes, relabel, goals, rows, reached)
-        reward = env_reward + self.planner_rewards[pos, e]
+        reward = env_reward + self.planner_terms(pos, e)
         if h is not None and h.params.beta != 0.0:
             reward = reward + h.params.beta * h.intrinsic_reward(self.snippets[pos, e], codes)
         rewards = torch.as_tensor(reward, dtype=torch.float32, device=self.device).view(-1, 1)

@@ -12,6 +12,7 @@ from __future__ import annotations
 import json
 import platform
 import time
+from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
@@ -43,21 +44,27 @@ def bench_env(env, steps: int, seed: int) -> float:
     return steps / (time.perf_counter() - start)
 
 
-def bench_env_side(maze: str, method: str, steps: int, seed: int) -> float:
+def env_side(maze: str, method: str, seed: int, capacity: int) -> Callable[[int], float]:
     """A training run's own env side (its vec env, wrappers and replay buffer, built by
     :class:`NeuralTraining`), stepped with random actions and stored through SB3's own
-    ``_store_transition``, as SB3's collection loop does."""
-    config = NeuralConfig(world="point-maze", maze=maze, method=method, seed=seed, steps=steps)
-    config.eval_every = steps
+    ``_store_transition``, as SB3's collection loop does. Returns a function that runs ``n``
+    more steps and gives their rate, so one env side can be measured again and again."""
+    config = NeuralConfig(world="point-maze", maze=maze, method=method, seed=seed, steps=capacity)
+    config.eval_every = capacity
     training = NeuralTraining(config)
     model, vec = training.model, training.vec_env
     model._last_obs = vec.reset()
-    actions = np.random.default_rng(seed).uniform(-1, 1, size=(steps, 1, 2)).astype(np.float32)
-    start = time.perf_counter()
-    for a in actions:
-        new_obs, rewards, dones, infos = vec.step(a)
-        model._store_transition(model.replay_buffer, a, new_obs, rewards, dones, infos)
-    return steps / (time.perf_counter() - start)
+    rng = np.random.default_rng(seed)
+
+    def turn(n: int) -> float:
+        actions = rng.uniform(-1, 1, size=(n, 1, 2)).astype(np.float32)
+        start = time.perf_counter()
+        for a in actions:
+            new_obs, rewards, dones, infos = vec.step(a)
+            model._store_transition(model.replay_buffer, a, new_obs, rewards, dones, infos)
+        return n / (time.perf_counter() - start)
+
+    return turn
 
 
 def bench_sac_updates(net_arch: list[int], batch_size: int, updates: int, seed: int) -> float:
@@ -77,15 +84,22 @@ def bench_sac_updates(net_arch: list[int], batch_size: int, updates: int, seed: 
 
 
 def paired_env_sides(maze: str, steps: int, seed: int, pairs: int) -> dict:
-    """Flat and hierarchy env sides run in alternation, ``pairs`` times: on a shared machine
-    the speed drifts by +-10 % between seconds, so each hierarchy run is compared with the
-    flat run just before it and the median of those ratios is reported."""
+    """Flat and hierarchy env sides, both built once and run in alternation, ``steps`` at a
+    time, ``pairs`` times, after one warm-up turn each (imports, first episodes): the steady
+    state of a long run, where the master's decision window is full. On a shared machine the
+    speed drifts by +-10 % between seconds, so each hierarchy turn is compared with the flat
+    turn just before it and the median of those ratios is reported."""
+    capacity = (pairs + 1) * steps
+    sides = {m: env_side(maze, m, seed, capacity) for m in ("flat_her", "ihrl")}
+    for side in sides.values():
+        side(steps)
     flat, hierarchy = [], []
     for _ in range(pairs):
-        flat.append(bench_env_side(maze, "flat_her", steps, seed))
-        hierarchy.append(bench_env_side(maze, "ihrl", steps, seed))
+        flat.append(sides["flat_her"](steps))
+        hierarchy.append(sides["ihrl"](steps))
     ratios = np.asarray(hierarchy) / np.asarray(flat)
     return {
+        "steps_per_turn": steps,
         "flat_env_side": flat,
         "hierarchy_env_side": hierarchy,
         "paired_ratios": ratios.tolist(),
@@ -93,12 +107,12 @@ def paired_env_sides(maze: str, steps: int, seed: int, pairs: int) -> dict:
     }
 
 
-def run(out: Path, maze: str = "u_maze", seed: int = 0, pairs: int = 7) -> dict:
+def run(out: Path, maze: str = "u_maze", seed: int = 0, pairs: int = 30) -> dict:
     """Best of three repeats per world entry (the least disturbed measurement); the two env
-    sides in ``pairs`` alternating pairs (:func:`paired_env_sides`)."""
+    sides in ``pairs`` alternating turns of 3000 steps (:func:`paired_env_sides`)."""
     torch.set_num_threads(1)
     steps = 20_000
-    sides = paired_env_sides(maze, steps, seed, pairs)
+    sides = paired_env_sides(maze, 3000, seed, pairs)
     rates = {
         "raw_gymnasium_robotics": max(bench_env(raw_point_maze(maze), steps, seed) for _ in "123"),
         "ihrl_point_maze": max(bench_env(PointMaze(maze), steps, seed) for _ in "123"),

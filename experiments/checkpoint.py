@@ -20,7 +20,7 @@ import numpy as np
 
 from experiments.config import ConfigError
 
-FORMAT_VERSION = 4
+FORMAT_VERSION = 5
 CHECKPOINT_DIR = "checkpoint"
 TREE, ARRAYS = "state.json", "arrays.npz"
 

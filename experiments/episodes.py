@@ -60,10 +60,10 @@ def neural_recorded(training, greedy: list[Episode]) -> list[RecordedEpisode]:
         codes = np.asarray(ep.codes, dtype=np.int64)
         log_q = None
         rewards = np.asarray(ep.rewards, dtype=np.float64).reshape(-1, len(TERMS))
-        if training.hierarchical and len(ep.snippets):
+        if training.hierarchical and ep.snippets is not None:
             h = training.hierarchy
-            log_q = h.posterior.log_probs(np.stack(ep.snippets))
-            rewards[:, 1] = h.params.beta * h.intrinsic_reward(np.stack(ep.snippets), codes)
+            log_q = h.posterior.log_probs(ep.snippets)
+            rewards[:, 1] = h.params.beta * h.intrinsic_reward(ep.snippets, codes)
         hand = training.config.world == "hand"
         episodes.append(
             RecordedEpisode(

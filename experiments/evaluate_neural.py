@@ -105,7 +105,7 @@ def measure(run: NeuralRun, episodes: list[Episode]) -> dict:
     same (:func:`agents.metrics.code_information`)."""
     row = performance(episodes)
     if run.hierarchical:
-        snippets = np.concatenate([np.stack(ep.snippets) for ep in episodes])
+        snippets = np.concatenate([ep.snippets for ep in episodes])
         codes = np.concatenate([np.asarray(ep.codes) for ep in episodes])
         log_q = run.hierarchy.posterior.log_probs(snippets)
         lengths = [len(ep.codes) for ep in episodes]

@@ -255,7 +255,7 @@ class NeuralTraining:
             return
         for env in self.vec_env.envs:
             for ep in code_wrapper(env).take_episodes():
-                snippets, ep.snippets = np.stack(ep.snippets), []
+                snippets, ep.snippets = ep.snippets, None
                 bonus = self.hierarchy.intrinsic_reward(snippets, np.asarray(ep.codes))
                 ep.returns["posterior"] = float(bonus.sum())
                 self._episodes.append(ep)

@@ -92,7 +92,7 @@ def test_intrinsic_reward_is_computed_at_sample_time_from_the_current_posterior(
     rows = np.random.randint(0, buffer.size(), size=32)
     codes = buffer.codes[rows, 0]
     log_q = h.posterior.log_probs(buffer.snippets[rows, 0])[np.arange(32), codes]
-    base = buffer.env_rewards[rows, 0] + buffer.planner_rewards[rows, 0]
+    base = buffer.env_rewards[rows, 0] + buffer.planner_terms(rows, 0)
     expected = base + 0.5 * posterior_reward(log_q, h.posterior.log_marginal(codes), 4)
     np.testing.assert_allclose(before, expected, rtol=1e-5, atol=1e-6)
     with torch.no_grad():
@@ -212,7 +212,7 @@ def test_hindsight_with_a_goal_seeing_worker_relabels_with_any_point_reached_lat
         first = buffer.observations["observation"][start, 0]
         x = np.concatenate([first, futures[hit], np.eye(5, dtype=np.float32)[4]])
         assert code == h.values(x[None])[0].argmax()
-        planner = float(buffer.planner_rewards[row, 0])
+        planner = float(buffer.planner_terms(row, 0))
         expected = float(world.compute_reward(buffer.next_achieved[row, 0], goal, None))
         assert reward == pytest.approx(expected + planner)
     assert (rewards == 1.0).any(), "the transition that reached its own future goal is rewarded"
@@ -247,7 +247,7 @@ def test_hindsight_of_a_code_only_worker_relabels_with_training_goals_reached_la
             continue
         assert codes[i] == h.codes_for(h.start_inputs(first[i : i + 1], targets[target][None]))[0]
         expected = float(world.compute_reward(buffer.next_achieved[row, 0], targets[target], None))
-        assert rewards[i] == pytest.approx(expected + buffer.planner_rewards[row, 0])
+        assert rewards[i] == pytest.approx(expected + buffer.planner_terms(row, 0))
 
 
 def test_hindsight_skips_the_running_episode():
@@ -272,7 +272,7 @@ def test_master_segment_return_holds_the_posterior_term_the_worker_is_paid():
         done = term or trunc
     ((_, code, ret, steps, _, _),) = h.segments
     (episode,) = env.take_episodes()
-    bonus = h.intrinsic_reward(np.stack(episode.snippets), np.full(steps, code))
+    bonus = h.intrinsic_reward(episode.snippets, np.full(steps, code))
     discount = 0.9 ** np.arange(steps)
     assert ret == pytest.approx(float(discount @ np.asarray(env_rewards) + 0.5 * discount @ bonus))
     assert (bonus != 0).any()
