@@ -160,6 +160,20 @@ def test_landmark_bound_is_exact_behind_a_landmark_and_follows_the_walls():
         assert s == goal
 
 
+def test_uvfa_chooses_a_map_free_predictor_where_a_bilinear_fit_is_underdetermined():
+    """A 3-cell corridor, 2 training goals: 6 observed entries, fewer than the bilinear map's
+    weights, so a ridge-free fit of it has no unique solution; the successor walk wins the
+    leave-one-out and no map is fitted (the final model used to fit one at the winner's ridge,
+    0, and a 21x21 labyrinth stopped there with 'Singular matrix')."""
+    spec = MazeSpec.from_text("#####\n#S..#\n#####")
+    train = np.array([1, 2])
+    distances = spec.distances[:, train].astype(float)
+    cells = np.array(spec.free_cells, float)
+    model = fit_uvfa(distances, distances >= 0, train, cells, transitions=spec.transitions)
+    assert model.feature_set == "successor" and model.weights is None
+    np.testing.assert_array_equal(model.predict(np.array([0])), spec.distances[:, [0]])
+
+
 def test_successor_walk_reaches_every_goal_and_uses_only_observed_moves():
     """Four rooms, every cell a goal: the greedy walk on the random walk's successor values
     reaches it from every state, never in fewer steps than the shortest path (and in exactly

@@ -77,8 +77,8 @@ def choose_rank(table: np.ndarray, mask: np.ndarray, max_rank: int, seed: int = 
 class UVFAModel:
     """Fitted two-stream model; ``predict(goal_ids)`` gives steps-to-go for every state."""
 
-    state_features: np.ndarray  # (S, p): [phi(s), coordinates]
-    weights: np.ndarray  # (p, p)
+    state_features: np.ndarray | None  # (S, p): [phi(s), coordinates]; bilinear map only
+    weights: np.ndarray | None  # (p, p); bilinear map only
     completed: np.ndarray  # (S, G_train): the completed steps-to-go table
     cells: np.ndarray  # (S, 2): each state's (row, col)
     rank: int
@@ -240,9 +240,10 @@ def fit_uvfa(
         return minus_reach, kind != "successor", error
 
     (feature_set, ridge), (_, score) = min(scores.items(), key=preference)
-    bilinear_set = feature_set if feature_set in FEATURE_SETS else "embedding"
-    h = _features(u * np.linalg.norm(v, axis=0), coords, bilinear_set)
-    weights = _fit_bilinear(h, goal_ids, distances, mask, ridge)
+    h = weights = None  # the landmark bound and the successor walk need no map
+    if feature_set in FEATURE_SETS:
+        h = _features(u * np.linalg.norm(v, axis=0), coords, feature_set)
+        weights = _fit_bilinear(h, goal_ids, distances, mask, ridge)
     return UVFAModel(
         h,
         weights,
