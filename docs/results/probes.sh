@@ -1,9 +1,8 @@
 #!/usr/bin/env bash
 # Single-setting probes quoted in the README, 5 seeds each (the study mazes with the previous
 # grid defaults and other betas, re-select, seeds 5-9 with and without the worker's step-size
-# decay, the large built-in mazes with the defaults), written to
-# docs/results/probes.json. Run from the repository
-# root with the venv active:
+# decay, the large built-in mazes with the defaults, a 21x21 labyrinth that is no built-in),
+# written to docs/results/probes.json. Run from the repository root with the venv active:
 #   bash docs/results/probes.sh              # every probe
 #   bash docs/results/probes.sh NAME...      # only these; the file keeps the others' entries
 set -euo pipefail
@@ -34,6 +33,12 @@ probe nine_rooms_defaults 5 --maze nine_rooms --codes 8
 probe sixteen_rooms_defaults 5 --maze sixteen_rooms --codes 8
 probe nine_rooms_lr_decay0.2 5 --maze nine_rooms --codes 8 --worker-lr-decay 0.2
 probe sixteen_rooms_lr_decay0.2 5 --maze sixteen_rooms --codes 8 --worker-lr-decay 0.2
+lab4=(--maze docs/results/mazes/labyrinth.txt --train-goals 5,17 13,19 1,14 17,3)
+lab8=("${lab4[@]}" 9,3 11,11 3,11 17,13)
+probe labyrinth_4goals_defaults 5 "${lab4[@]}" --codes 4
+probe labyrinth_8goals_defaults 5 "${lab8[@]}" --codes 8
+probe labyrinth_4goals_gamma0.99 5 "${lab4[@]}" --codes 4 --gamma 0.99
+probe labyrinth_8goals_gamma0.99 5 "${lab8[@]}" --codes 8 --gamma 0.99
 python - "$out" <<'PY'
 import json, sys
 from pathlib import Path
