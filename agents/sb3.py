@@ -311,8 +311,8 @@ class IntrinsicReplayBuffer(DictReplayBuffer):
 
     def add(self, obs, next_obs, action, reward, done, infos) -> None:
         """Also: the worker bootstraps under the code that acted (each code's worker is its
-        own option; a re-selection is the master's business), as on the grid. Runs once per
-        env step, so every line here is one numpy write."""
+        own option; a re-selection is the master's business), as on the grid. Runs at every
+        env step: one write per array, the planner term derived only when sampled."""
         pos = self.pos
         for e, info in enumerate(infos):
             if self.ep_length[pos, e]:  # overwriting an old episode: retire all of it
@@ -330,6 +330,7 @@ class IntrinsicReplayBuffer(DictReplayBuffer):
                 self._end_episode(e)
 
     def _end_episode(self, e: int) -> None:
+        """Env ``e``'s episode is complete: record its length on every step, for hindsight."""
         start = self._current_ep_start[e]
         length = (self.pos - start) % self.buffer_size or self.buffer_size
         self.ep_length[np.arange(start, start + length) % self.buffer_size, e] = length

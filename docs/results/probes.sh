@@ -39,6 +39,7 @@ probe labyrinth_4goals_defaults 5 "${lab4[@]}" --codes 4
 probe labyrinth_8goals_defaults 5 "${lab8[@]}" --codes 8
 probe labyrinth_4goals_gamma0.99 5 "${lab4[@]}" --codes 4 --gamma 0.99
 probe labyrinth_8goals_gamma0.99 5 "${lab8[@]}" --codes 8 --gamma 0.99
+probe labyrinth_8goals_gamma0.99_steps2x 5 "${lab8[@]}" --codes 8 --gamma 0.99 --steps 42200
 python - "$out" <<'PY'
 import json, sys
 from pathlib import Path
