@@ -40,6 +40,10 @@ probe labyrinth_8goals_defaults 5 "${lab8[@]}" --codes 8
 probe labyrinth_4goals_gamma0.99 5 "${lab4[@]}" --codes 4 --gamma 0.99
 probe labyrinth_8goals_gamma0.99 5 "${lab8[@]}" --codes 8 --gamma 0.99
 probe labyrinth_8goals_gamma0.99_steps2x 5 "${lab8[@]}" --codes 8 --gamma 0.99 --steps 42200
+probe labyrinth_4goals_beta0 5 "${lab4[@]}" --codes 4 --beta 0
+probe labyrinth_8goals_beta0 5 "${lab8[@]}" --codes 8 --beta 0
+probe nine_rooms_gamma0.98 5 --maze nine_rooms --codes 8 --gamma 0.98
+probe sixteen_rooms_gamma0.978 5 --maze sixteen_rooms --codes 8 --gamma 0.978
 python - "$out" <<'PY'
 import json, sys
 from pathlib import Path
