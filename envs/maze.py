@@ -231,6 +231,13 @@ class MazeSpec:
         """Generous but finite: four times the longest shortest path, at least 50 steps."""
         return max(50, 4 * int(self.distances.max()))
 
+    def default_discount(self) -> float:
+        """``max(0.95, 1 - 1/D)`` for the longest shortest path D: the farthest cell keeps
+        about a third (1/e) of a reached goal's value, as at 0.95 on the 20-move four rooms.
+        At 0.95 a goal 84 moves away is worth 0.013, less than one step's posterior charge,
+        and the workers of a 21x21 labyrinth stopped short of it."""
+        return max(0.95, 1.0 - 1.0 / max(1, int(self.distances.max())))
+
     @cached_property
     def distances(self) -> np.ndarray:
         """(n_states, n_states) BFS shortest-path lengths in moves; -1 where unreachable."""

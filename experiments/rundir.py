@@ -147,7 +147,7 @@ def begin_run(out: Path, config, kind: str, overwrite: bool = False) -> None:
 def start_run(make, config, out: Path, kind: str, overwrite: bool = False):
     """``make(config)`` first (every check, nothing written yet), then the run directory."""
     training = make(config)
-    begin_run(out, config, kind, overwrite)
+    begin_run(out, training.config, kind, overwrite)
     return training
 
 

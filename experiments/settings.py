@@ -7,6 +7,7 @@ validates every value from these classes before torch, SB3, MuJoCo or rerun are 
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass
 from typing import Literal
 
@@ -29,6 +30,13 @@ class GridConfig(TabularParams):
     """Everything one grid run depends on (the agent's parameters are inherited)."""
 
     maze: str = param(DEFAULT_MAZE, "built-in maze name (see `ihrl mazes`) or a maze text file")
+    gamma: float = param(
+        0.0,
+        "discount of worker and master; 0: from the maze, max(0.95, 1 - 1/D) for its longest "
+        "shortest path D (far goals keep their value)",
+        low=0.0,
+        high=1.0,
+    )
     train_goals: list[list[int]] = param([], "training goal cells R,C (empty: the maze's G cells)")
     seed: int = param(0, "seed of every random choice of the run", low=0, high=2**31 - 1)
     n_envs: int = param(32, "grid envs stepped together", low=1, high=65536)
@@ -90,6 +98,10 @@ class GridConfig(TabularParams):
             raise ConfigError(f"maze {spec.name!r} has no G cell; give --train-goals R,C ...")
         self.check_memory(spec)
         return spec
+
+    def for_maze(self, spec: MazeSpec) -> GridConfig:
+        """This config with the maze's defaults filled in (``gamma`` 0: from the maze)."""
+        return self if self.gamma else dataclasses.replace(self, gamma=spec.default_discount())
 
     def time_limit(self, spec: MazeSpec) -> int:
         return self.max_episode_steps or spec.default_time_limit()

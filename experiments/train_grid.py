@@ -37,9 +37,8 @@ class GridTraining:
     """The whole state of one run; :meth:`state` is the checkpoint (so resume is exact)."""
 
     def __init__(self, config: GridConfig) -> None:
-        self.config = config
-        self.spec = config.resolve_maze()
-        spec = self.spec
+        self.spec = spec = config.resolve_maze()
+        self.config = config = config.for_maze(spec)
         torch.set_num_threads(1)  # a small posterior: more threads only contend (4.6x slower)
         torch.manual_seed(config.seed)
         self.rng = np.random.default_rng(config.seed)

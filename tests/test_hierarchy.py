@@ -119,6 +119,22 @@ def test_run_directory_is_complete(tmp_path):
         assert key in metrics
 
 
+def test_the_default_discount_comes_from_the_longest_shortest_path(tmp_path):
+    """max(0.95, 1 - 1/D): a 20-move maze keeps 0.95, a 50-move one gets 0.98 (BFS lengths),
+    and the run directory records the discount the run used."""
+    from envs.maze import load_maze
+
+    assert int(load_maze("four_rooms").distances.max()) == 20
+    assert GridConfig(maze="four_rooms").for_maze(load_maze("four_rooms")).gamma == 0.95
+    line = "#" + "." * 50 + "S" + "#"  # the farthest cell is 50 moves from the other end
+    maze = "\n".join(["#" * 53, line, "#" * 53])
+    assert load_maze(maze).default_discount() == pytest.approx(0.98)
+    assert GridConfig(gamma=0.9).for_maze(load_maze(maze)).gamma == 0.9
+    start(tiny_config(maze=maze, codes=1, train_goals=[[1, 1]]), tmp_path / "run")
+    assert json.loads((tmp_path / "run" / "config.json").read_text())["gamma"] == 0.98
+
+
+
 @pytest.mark.parametrize(
     "argv, words",
     [

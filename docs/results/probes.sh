@@ -44,7 +44,7 @@ probe labyrinth_4goals_beta0 5 "${lab4[@]}" --codes 4 --beta 0
 probe labyrinth_8goals_beta0 5 "${lab8[@]}" --codes 8 --beta 0
 probe nine_rooms_gamma0.98 5 --maze nine_rooms --codes 8 --gamma 0.98
 probe sixteen_rooms_gamma0.978 5 --maze sixteen_rooms --codes 8 --gamma 0.978
-python - "$out" <<'PY'
+flock /tmp/ihrl-probes.lock python - "$out" <<'PY'  # parallel invocations merge in turn
 import json, sys
 from pathlib import Path
 from experiments.rundir import write_json

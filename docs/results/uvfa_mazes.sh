@@ -3,11 +3,14 @@
 # them: `ihrl generalize grid --maze FILE --train-goals ... --codes N`, 4 and 8 training goals,
 # 5 seeds, method ihrl_uvfa; written to docs/results/uvfa_mazes.json. Run from the repository
 # root with the venv active:
-#   bash docs/results/uvfa_mazes.sh
+#   bash docs/results/uvfa_mazes.sh            # every study
+#   bash docs/results/uvfa_mazes.sh NAME...    # only these; the file keeps the others' entries
 set -euo pipefail
 out=$(mktemp -d)
+only=" $* "
 study() {  # name, maze file, then the training goals
   local name=$1 maze=$2; shift 2
+  [[ "$only" == "  " || "$only" == *" $name "* ]] || return 0
   for s in 0 1 2 3 4; do
     ihrl generalize grid --maze "$maze" --train-goals "$@" --codes $# --seed "$s" \
       --methods ihrl_uvfa --out "$out/$name/seed$s" --no-progress > /dev/null
@@ -22,7 +25,8 @@ import json, sys
 from pathlib import Path
 from experiments.rundir import write_json
 from experiments.stats import aggregate
-out = {}
+results = Path("docs/results/uvfa_mazes.json")
+out = json.loads(results.read_text()) if results.exists() else {}
 for study in sorted(Path(sys.argv[1]).iterdir()):
     runs = [json.loads((d / "generalization.json").read_text()) for d in sorted(study.iterdir())]
     uvfa = [r["methods"]["ihrl_uvfa"] for r in runs]
@@ -33,6 +37,6 @@ for study in sorted(Path(sys.argv[1]).iterdir()):
         **{k: aggregate([m[k] for m in uvfa]) for k in
            ("zero_shot_win_rate", "median_episodes_to_solve", "final_win_rate")},
     }
-write_json(Path("docs/results/uvfa_mazes.json"), out)
+write_json(results, dict(sorted(out.items())))
 PY
 rm -rf "$out"
