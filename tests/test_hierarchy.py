@@ -134,7 +134,6 @@ def test_the_default_discount_comes_from_the_longest_shortest_path(tmp_path):
     assert json.loads((tmp_path / "run" / "config.json").read_text())["gamma"] == 0.98
 
 
-
 @pytest.mark.parametrize(
     "argv, words",
     [
