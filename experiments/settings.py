@@ -37,6 +37,13 @@ class GridConfig(TabularParams):
         low=0.0,
         high=1.0,
     )
+    beta_horizon: int = param(
+        20,
+        "beta applies as given on mazes whose longest shortest path D is at most this many "
+        "moves and is scaled by it / D beyond, so a whole path's posterior charge (at most "
+        "beta log K a step) stays below a far goal's value (0: never scaled)",
+        low=0,
+    )
     train_goals: list[list[int]] = param([], "training goal cells R,C (empty: the maze's G cells)")
     seed: int = param(0, "seed of every random choice of the run", low=0, high=2**31 - 1)
     n_envs: int = param(32, "grid envs stepped together", low=1, high=65536)
@@ -100,8 +107,18 @@ class GridConfig(TabularParams):
         return spec
 
     def for_maze(self, spec: MazeSpec) -> GridConfig:
-        """This config with the maze's defaults filled in (``gamma`` 0: from the maze)."""
-        return self if self.gamma else dataclasses.replace(self, gamma=spec.default_discount())
+        """This config with the maze's defaults resolved: ``gamma`` 0 becomes the maze's
+        discount, ``beta`` is scaled by ``beta_horizon / D`` where the longest shortest path D
+        is longer (and ``beta_horizon`` set to 0), so resolving again changes nothing and the
+        run directory records the values used."""
+        longest = int(spec.distances.max())
+        scale = min(1.0, self.beta_horizon / longest) if self.beta_horizon else 1.0
+        return dataclasses.replace(
+            self,
+            gamma=self.gamma or spec.default_discount(),
+            beta=self.beta * scale,
+            beta_horizon=0,
+        )
 
     def time_limit(self, spec: MazeSpec) -> int:
         return self.max_episode_steps or spec.default_time_limit()

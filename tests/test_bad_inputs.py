@@ -80,6 +80,7 @@ ROWS = [
     (GRID, ["--worker-lr", "inf"], 2, "worker_lr"),
     (GRID, ["--worker-lr", "0"], 2, "worker_lr must be > 0"),
     (GRID, ["--gamma", "1.5"], 2, "gamma must be >= 0.0 and <= 1.0"),
+    (GRID, ["--beta-horizon", "-1"], 2, "beta_horizon must be >= 0"),
     (GRID, ["--eps-start", "-1"], 2, "eps_start must be >= 0"),
     (GRID, ["--posterior-batch", "0"], 2, "posterior_batch must be >= 1"),
     (GRID, ["--n-envs", "100000000"], 2, "n_envs must be >= 1 and <= 65536"),

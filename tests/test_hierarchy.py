@@ -119,19 +119,30 @@ def test_run_directory_is_complete(tmp_path):
         assert key in metrics
 
 
-def test_the_default_discount_comes_from_the_longest_shortest_path(tmp_path):
-    """max(0.95, 1 - 1/D): a 20-move maze keeps 0.95, a 50-move one gets 0.98 (BFS lengths),
-    and the run directory records the discount the run used."""
+def test_discount_and_posterior_weight_follow_the_longest_shortest_path(tmp_path):
+    """gamma max(0.95, 1 - 1/D), beta scaled by 20 / D beyond 20 moves (BFS lengths): a
+    20-move maze keeps both, a 50-move corridor gets 0.98 and 0.4 beta; resolving is a fixed
+    point and the run directory records the values used."""
     from envs.maze import load_maze
 
-    assert int(load_maze("four_rooms").distances.max()) == 20
-    assert GridConfig(maze="four_rooms").for_maze(load_maze("four_rooms")).gamma == 0.95
+    four_rooms = load_maze("four_rooms")
+    assert int(four_rooms.distances.max()) == 20
+    kept = GridConfig(maze="four_rooms", beta=0.15).for_maze(four_rooms)
+    assert (kept.gamma, kept.beta) == (0.95, 0.15)
     line = "#" + "." * 50 + "S" + "#"  # the farthest cell is 50 moves from the other end
     maze = "\n".join(["#" * 53, line, "#" * 53])
-    assert load_maze(maze).default_discount() == pytest.approx(0.98)
-    assert GridConfig(gamma=0.9).for_maze(load_maze(maze)).gamma == 0.9
+    resolved = GridConfig(maze=maze).for_maze(load_maze(maze))
+    assert (resolved.gamma, resolved.beta) == pytest.approx((0.98, 0.004))
+    assert resolved.for_maze(load_maze(maze)) == resolved
+    explicit = GridConfig(maze=maze, gamma=0.9, beta_horizon=0).for_maze(load_maze(maze))
+    assert (explicit.gamma, explicit.beta) == (0.9, 0.01)
     start(tiny_config(maze=maze, codes=1, train_goals=[[1, 1]]), tmp_path / "run")
-    assert json.loads((tmp_path / "run" / "config.json").read_text())["gamma"] == 0.98
+    recorded = json.loads((tmp_path / "run" / "config.json").read_text())
+    assert (recorded["gamma"], recorded["beta"], recorded["beta_horizon"]) == (
+        0.98,
+        pytest.approx(0.004),
+        0,
+    )
 
 
 @pytest.mark.parametrize(

@@ -1,7 +1,8 @@
 #!/usr/bin/env bash
 # Single-setting probes quoted in the README, 5 seeds each (the study mazes with the previous
 # grid defaults and other betas, re-select, seeds 5-9 with and without the worker's step-size
-# decay, the large built-in mazes with the defaults, a 21x21 labyrinth that is no built-in),
+# decay, the large built-in mazes and a 21x21 labyrinth that is no built-in with the defaults
+# and without the rules that scale them: the discount and the posterior weight),
 # written to docs/results/probes.json. Run from the repository root with the venv active:
 #   bash docs/results/probes.sh              # every probe
 #   bash docs/results/probes.sh NAME...      # only these; the file keeps the others' entries
@@ -29,21 +30,31 @@ probe four_rooms_4goals_seeds5to9 5:10 --config four_rooms_4goals
 probe four_rooms_8goals_seeds5to9 5:10 --config four_rooms_8goals
 probe four_rooms_4goals_seeds5to9_constant_lr 5:10 --config four_rooms_4goals --worker-lr-decay 1
 probe four_rooms_8goals_seeds5to9_constant_lr 5:10 --config four_rooms_8goals --worker-lr-decay 1
+# the large mazes: the defaults, then without the posterior weight's scaling (beta_horizon 0),
+# then the previous defaults (gamma 0.95, beta unscaled)
+prev=(--gamma 0.95 --beta-horizon 0)
 probe nine_rooms_defaults 5 --maze nine_rooms --codes 8
 probe sixteen_rooms_defaults 5 --maze sixteen_rooms --codes 8
-probe nine_rooms_lr_decay0.2 5 --maze nine_rooms --codes 8 --worker-lr-decay 0.2
-probe sixteen_rooms_lr_decay0.2 5 --maze sixteen_rooms --codes 8 --worker-lr-decay 0.2
+probe nine_rooms_beta_horizon0 5 --maze nine_rooms --codes 8 --beta-horizon 0
+probe sixteen_rooms_beta_horizon0 5 --maze sixteen_rooms --codes 8 --beta-horizon 0
+probe nine_rooms_gamma0.95 5 --maze nine_rooms --codes 8 "${prev[@]}"
+probe sixteen_rooms_gamma0.95 5 --maze sixteen_rooms --codes 8 "${prev[@]}"
+probe nine_rooms_lr_decay0.2 5 --maze nine_rooms --codes 8 --worker-lr-decay 0.2 "${prev[@]}"
+probe sixteen_rooms_lr_decay0.2 5 --maze sixteen_rooms --codes 8 --worker-lr-decay 0.2 "${prev[@]}"
 lab4=(--maze docs/results/mazes/labyrinth.txt --train-goals 5,17 13,19 1,14 17,3)
 lab8=("${lab4[@]}" 9,3 11,11 3,11 17,13)
 probe labyrinth_4goals_defaults 5 "${lab4[@]}" --codes 4
 probe labyrinth_8goals_defaults 5 "${lab8[@]}" --codes 8
-probe labyrinth_4goals_gamma0.99 5 "${lab4[@]}" --codes 4 --gamma 0.99
-probe labyrinth_8goals_gamma0.99 5 "${lab8[@]}" --codes 8 --gamma 0.99
-probe labyrinth_8goals_gamma0.99_steps2x 5 "${lab8[@]}" --codes 8 --gamma 0.99 --steps 42200
-probe labyrinth_4goals_beta0 5 "${lab4[@]}" --codes 4 --beta 0
-probe labyrinth_8goals_beta0 5 "${lab8[@]}" --codes 8 --beta 0
-probe nine_rooms_gamma0.98 5 --maze nine_rooms --codes 8 --gamma 0.98
-probe sixteen_rooms_gamma0.978 5 --maze sixteen_rooms --codes 8 --gamma 0.978
+probe labyrinth_4goals_beta_horizon0 5 "${lab4[@]}" --codes 4 --beta-horizon 0
+probe labyrinth_8goals_beta_horizon0 5 "${lab8[@]}" --codes 8 --beta-horizon 0
+probe labyrinth_4goals_gamma0.95 5 "${lab4[@]}" --codes 4 "${prev[@]}"
+probe labyrinth_8goals_gamma0.95 5 "${lab8[@]}" --codes 8 "${prev[@]}"
+probe labyrinth_4goals_gamma0.99 5 "${lab4[@]}" --codes 4 --gamma 0.99 --beta-horizon 0
+probe labyrinth_8goals_gamma0.99 5 "${lab8[@]}" --codes 8 --gamma 0.99 --beta-horizon 0
+probe labyrinth_8goals_gamma0.99_steps2x 5 "${lab8[@]}" --codes 8 --gamma 0.99 --beta-horizon 0 \
+  --steps 42200
+probe labyrinth_4goals_beta0 5 "${lab4[@]}" --codes 4 --beta 0 --gamma 0.95
+probe labyrinth_8goals_beta0 5 "${lab8[@]}" --codes 8 --beta 0 --gamma 0.95
 flock /tmp/ihrl-probes.lock python - "$out" <<'PY'  # parallel invocations merge in turn
 import json, sys
 from pathlib import Path
