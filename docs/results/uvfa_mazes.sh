@@ -1,8 +1,10 @@
 #!/usr/bin/env bash
-# UVFA zero-shot on mazes that are no built-in (docs/results/mazes/), as a new user would give
-# them: `ihrl generalize grid --maze FILE --train-goals ... --codes N`, 4 and 8 training goals,
-# 5 seeds, method ihrl_uvfa; written to docs/results/uvfa_mazes.json. Run from the repository
-# root with the venv active:
+# Training with the defaults and UVFA zero-shot on mazes that are no built-in
+# (docs/results/mazes/: winding corridors 15x15, two rooms 11x13, a 25x25 depth-first maze with
+# a twentieth of its walls knocked through and a 25x25 maze of sixteen rooms with random doors),
+# as a new user would give them: `ihrl generalize grid --maze FILE --train-goals ... --codes N`,
+# 4 and 8 training goals, 5 seeds, method ihrl_uvfa; written to docs/results/uvfa_mazes.json.
+# Run from the repository root with the venv active:
 #   bash docs/results/uvfa_mazes.sh            # every study
 #   bash docs/results/uvfa_mazes.sh NAME...    # only these; the file keeps the others' entries
 set -euo pipefail
@@ -20,7 +22,11 @@ study winding_4goals docs/results/mazes/winding.txt 1,13 13,13 9,1 5,9
 study winding_8goals docs/results/mazes/winding.txt 1,13 13,13 9,1 5,9 13,1 3,3 11,7 7,12
 study two_rooms_4goals docs/results/mazes/two_rooms.txt 1,11 9,1 9,11 4,8
 study two_rooms_8goals docs/results/mazes/two_rooms.txt 1,11 9,1 9,11 4,8 2,3 7,4 6,10 3,9
-python - "$out" <<'PY'
+study dfs25_4goals docs/results/mazes/dfs25.txt 6,9 21,20 19,23 5,6
+study dfs25_8goals docs/results/mazes/dfs25.txt 6,9 21,20 20,9 5,6 5,5 3,3 14,9 19,23
+study rooms25_4goals docs/results/mazes/rooms25.txt 8,11 21,15 23,21 6,22
+study rooms25_8goals docs/results/mazes/rooms25.txt 8,11 21,15 23,21 7,8 6,22 3,20 15,17 20,8
+flock /tmp/ihrl-uvfa-mazes.lock python - "$out" <<'PY'  # parallel invocations merge in turn
 import json, sys
 from pathlib import Path
 from experiments.rundir import write_json
@@ -30,9 +36,14 @@ out = json.loads(results.read_text()) if results.exists() else {}
 for study in sorted(Path(sys.argv[1]).iterdir()):
     runs = [json.loads((d / "generalization.json").read_text()) for d in sorted(study.iterdir())]
     uvfa = [r["methods"]["ihrl_uvfa"] for r in runs]
+    trained = [json.loads((d / "train" / "metrics.json").read_text()) for d in sorted(study.iterdir())]
     out[study.name] = {
         "n_unseen_goals": runs[0]["n_unseen_goals"],
         "feature_sets": [r["uvfa"]["feature_set"] for r in runs],
+        "train_win_rate": aggregate([t["train_win_rate"] for t in trained]),
+        "train_mi_over_log_k": aggregate(
+            [t["mutual_information_nats"] / t["mutual_information_max_nats"] for t in trained]
+        ),
         "heldout_goal_mae_steps": aggregate([r["uvfa"]["heldout_goal_mae_steps"] for r in runs]),
         **{k: aggregate([m[k] for m in uvfa]) for k in
            ("zero_shot_win_rate", "median_episodes_to_solve", "final_win_rate")},
