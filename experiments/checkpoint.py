@@ -20,7 +20,9 @@ import numpy as np
 
 from experiments.config import ConfigError
 
-FORMAT_VERSION = 5
+# 6: a grid run's config.json holds its resolved discount and posterior weight (beta_horizon 0);
+# an older one (beta never scaled), resumed, would change its beta mid-run
+FORMAT_VERSION = 6
 CHECKPOINT_DIR = "checkpoint"
 TREE, ARRAYS = "state.json", "arrays.npz"
 
