@@ -31,6 +31,7 @@ from torch import nn
 from agents.episode import Episode, Segment
 from agents.inputs import InputStats, Standardize
 from agents.neural import Hierarchy, master_input
+from envs.goal_env import action_charge
 
 
 class StepInfo(dict):
@@ -275,12 +276,15 @@ class IntrinsicReplayBuffer(DictReplayBuffer):
         self.hierarchy: Hierarchy | None = None
         self.compute_reward: Callable | None = None  # see use_world
         self.compute_terminated: Callable | None = None
+        self.action_penalty = 0.0
 
-    def use_world(self, world: gym.Env) -> None:
+    def use_world(self, world: gym.Env, action_penalty: float = 0.0) -> None:
         """Relabelled rewards and terminations from ``world`` (its training reward: step cost
-        and dense shaping included)."""
+        and dense shaping included; the action penalty, which no goal changes, from the
+        stored actions)."""
         self.compute_reward = world.get_wrapper_attr("compute_reward")
         self.compute_terminated = world.get_wrapper_attr("compute_terminated")
+        self.action_penalty = action_penalty
 
     def set_targets(self, goals: np.ndarray, is_success: Callable) -> None:
         """The training goals (as ``desired_goal`` vectors) a code-only worker relabels with;
@@ -377,6 +381,8 @@ class IntrinsicReplayBuffer(DictReplayBuffer):
         codes = h.codes_for(h.start_inputs(first_obs, goals))  # the master's, from the start
         achieved = self.next_achieved[pos, e]
         reward = np.asarray(self.compute_reward(achieved, goals, None), dtype=np.float64)
+        if self.action_penalty:
+            reward = reward.reshape(-1) - action_charge(self.actions[pos, e], self.action_penalty)
         reached = np.asarray(self.compute_terminated(achieved, goals, None), dtype=np.float32)
         return rows, codes, reward.reshape(-1), goals, reached.reshape(-1)
 

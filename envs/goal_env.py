@@ -111,6 +111,12 @@ class MultiGoalEnv(gym.Env, Generic[GoalT]):
         return tuple(np.round(arr.reshape(-1), 9).tolist())
 
 
+def action_charge(scaled_actions: np.ndarray, penalty: float) -> np.ndarray:
+    """The action penalty: ``penalty`` times the mean squared action, scaled to [-1, 1] (as
+    SB3 stores it), per transition along the last axis."""
+    return penalty * np.mean(np.square(scaled_actions, dtype=np.float64), axis=-1)
+
+
 class TrainingReward(gym.Wrapper):
     """The reward a learner trains on, in ``step`` and in ``compute_reward`` alike (so HER's
     relabelled rewards are the same function): the sparse success reward, or with ``dense``
@@ -123,24 +129,49 @@ class TrainingReward(gym.Wrapper):
     A step cost of 1 turns success rewards 1 / 0 into HER's 0 / -1: with termination on
     success, ending the episode is then worth something; SAC's entropy bonus otherwise pays a
     worker for staying alive, and it learns to avoid the goal.
+
+    ``action_penalty`` subtracts :func:`action_charge` of the step's action (HER's hand used
+    1.0, on the actor's loss; here on the reward, so SB3 stays unmodified). It does not depend
+    on the goal: ``step`` puts it in ``info["action_charge"]``, and ``compute_reward``
+    subtracts it again from the infos HER relabels with (``info`` None: not included, the
+    caller subtracts it from the stored actions).
     """
 
     def __init__(
-        self, env: gym.Env, cost: float = 0.0, dense: bool = False, scale: float = 1.0
+        self,
+        env: gym.Env,
+        cost: float = 0.0,
+        dense: bool = False,
+        scale: float = 1.0,
+        action_penalty: float = 0.0,
     ) -> None:
         super().__init__(env)
         self.cost, self.dense, self.scale = cost, dense, scale
+        self.action_penalty = action_penalty
 
     def step(self, action):
         obs, reward, terminated, truncated, info = self.env.step(action)
         if self.dense:
             reward = -float(self._distance(obs["achieved_goal"], obs["desired_goal"]))
-        return obs, reward - self.cost, terminated, truncated, info
+        reward = reward - self.cost
+        if self.action_penalty:
+            low, high = self.action_space.low, self.action_space.high
+            scaled = 2.0 * (np.asarray(action) - low) / (high - low) - 1.0
+            info = {**info, "action_charge": float(action_charge(scaled, self.action_penalty))}
+            reward = reward - info["action_charge"]
+        return obs, reward, terminated, truncated, info
 
     def compute_reward(self, achieved_goal, desired_goal, info):
         if self.dense:
-            return -self._distance(achieved_goal, desired_goal) - self.cost
-        return self.env.unwrapped.compute_reward(achieved_goal, desired_goal, info) - self.cost
+            reward = -self._distance(achieved_goal, desired_goal) - self.cost
+        else:
+            reward = self.env.unwrapped.compute_reward(achieved_goal, desired_goal, info)
+            reward = reward - self.cost
+        if self.action_penalty and info is not None:
+            if isinstance(info, dict):
+                return reward - info["action_charge"]
+            return reward - np.array([i["action_charge"] for i in info], dtype=np.float64)
+        return reward
 
     def _distance(self, achieved_goal, desired_goal) -> np.ndarray:
         diff = np.asarray(achieved_goal, dtype=np.float64) - np.asarray(desired_goal)

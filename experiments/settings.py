@@ -201,6 +201,13 @@ class NeuralConfig(NeuralParams):
     step_cost: float = param(
         0.0, "subtracted from every training reward, both methods", low=0.0, high=100.0
     )
+    action_penalty: float = param(
+        0.0,
+        "subtracted from every training reward times the mean squared action in [-1, 1], "
+        "relabelled rewards included, both methods (HER's hand: 1.0, on the actor)",
+        low=0.0,
+        high=100.0,
+    )
     dense_scale: float = param(
         1.0,
         "dense reward: minus the goal distance over this (the hand: its 1 cm success distance)",

@@ -107,8 +107,12 @@ def sb3_kwargs(
     else:
         kwargs.update(
             replay_buffer_class=TerminalHerReplayBuffer,
-            # every world's compute_reward ignores info: no per-transition info copies
-            replay_buffer_kwargs={"n_sampled_goal": c.her_goals, "copy_info_dict": False},
+            # every world's compute_reward ignores info, except for the action penalty's
+            # charge: per-transition info copies only then
+            replay_buffer_kwargs={
+                "n_sampled_goal": c.her_goals,
+                "copy_info_dict": c.action_penalty > 0.0,
+            },
         )
     return kwargs
 
@@ -167,7 +171,7 @@ class NeuralTraining:
             buffer = self.model.replay_buffer
             buffer.hierarchy = self.hierarchy
             world = find_wrapper(self.vec_env.envs[0], EpisodeLog).env  # step cost incl.
-            buffer.use_world(world)
+            buffer.use_world(world, c.action_penalty)
             self.set_relabel_targets()
         self.eval_env = self._wrap(self._world(), explore=False)
 
@@ -193,9 +197,9 @@ class NeuralTraining:
         c = self.config
         world = make_world(c.world_settings())
         dense = c.reward == "dense"
-        if not (c.step_cost or dense):
+        if not (c.step_cost or dense or c.action_penalty):
             return world
-        return TrainingReward(world, c.step_cost, dense, c.dense_scale)
+        return TrainingReward(world, c.step_cost, dense, c.dense_scale, c.action_penalty)
 
     def _make_train_env(self):
         return Monitor(self._wrap(EpisodeLog(self._world()), explore=True))

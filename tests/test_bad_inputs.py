@@ -124,6 +124,7 @@ ROWS = [
     (ARENA, ["--algo", "dqn"], 2, "does not fit"),
     (ARENA, ["--algo", "ppo"], 2, "--algo: invalid choice"),
     (ARENA, ["--batch-size", "0"], 2, "batch_size must be >= 1"),
+    (ARENA, ["--action-penalty", "-1"], 2, "action_penalty must be >= 0"),
     (ARENA, ["--config", "{d}/netarch.toml"], 2, "net_arch"),
     (ARENA, ["--buffer-size", "100000000"], 2, "buffer_size must be >= 1 and <="),
     (["train", "point-arena", "--steps", "40"], ["--eval-every", "7"], 2, "eval_every"),

@@ -221,6 +221,29 @@ def test_hindsight_with_a_goal_seeing_worker_relabels_with_any_point_reached_lat
     np.testing.assert_array_equal(samples.dones.view(-1).numpy(), rewards == 1.0)
 
 
+def test_hindsight_charges_the_action_penalty_of_the_stored_action():
+    """A relabelled reward is the new goal's reward minus the penalty of the action taken,
+    the same charge the step paid (the penalty does not depend on the goal)."""
+    from envs.goal_env import TrainingReward, action_charge
+
+    world, h = arena_hierarchy(codes=4, beta=0.0, master_assign="greedy", worker_goal=True)
+    world.max_episode_steps = 10
+    charged = TrainingReward(world, action_penalty=0.5)
+    buffer = fill_buffer(h, CodeConditionedEnv(charged, h), 40, relabel_ratio=1.0)
+    buffer.use_world(charged, 0.5)
+    np.random.seed(0)
+    rows = np.random.randint(0, buffer.size(), size=64)
+    np.random.seed(0)
+    samples = buffer.sample(64)
+    goals = samples.observations["desired_goal"].numpy()
+    for row, goal, reward in zip(rows, goals, samples.rewards.view(-1).numpy(), strict=True):
+        goal_term = float(world.compute_reward(buffer.next_achieved[row, 0], goal, None))
+        charge = float(action_charge(buffer.actions[row, 0], 0.5))
+        assert charge > 0.0
+        planner = float(buffer.planner_terms(row, 0))
+        assert reward == pytest.approx(goal_term - charge + planner, abs=1e-6)
+
+
 def test_hindsight_of_a_code_only_worker_relabels_with_training_goals_reached_later():
     """Without the goal in its view a code means one goal: a transition relabels only when its
     episode reached a training goal later, with that goal's code (balanced over the goals)."""

@@ -92,6 +92,27 @@ def test_step_cost_shifts_step_and_relabelled_rewards_alike():
     np.testing.assert_array_equal(relabelled, [0.0, -1.0])
 
 
+def test_action_penalty_charges_step_and_relabelled_rewards_the_same_and_passes_check_env():
+    from stable_baselines3.common.env_checker import check_env
+
+    from envs.goal_env import TrainingReward
+
+    env = TrainingReward(PointMaze("u_maze"), 0.25, action_penalty=2.0)
+    check_env(env, skip_render_check=True)  # SB3's: compute_reward with one and many infos
+    env.reset(seed=0)
+    action = np.array([0.5, -1.0], dtype=np.float32)  # the mass's actions span [-1, 1]
+    _, reward, _, _, info = env.step(action)
+    assert info["action_charge"] == pytest.approx(2.0 * (0.25 + 1.0) / 2)
+    assert reward == pytest.approx(-0.25 - 1.25)
+    ag = np.array([[0.0, 0.0], [1.0, 1.0]])
+    compute = env.get_wrapper_attr("compute_reward")
+    infos = np.array([info, {**info, "action_charge": 0.0}])
+    np.testing.assert_allclose(compute(ag, np.zeros((2, 2)), infos), [1 - 0.25 - 1.25, -0.25])
+    assert compute(ag[0], np.zeros(2), info) == pytest.approx(1 - 0.25 - 1.25)
+    # no infos (the hierarchy's buffer): the caller charges the stored actions
+    np.testing.assert_allclose(compute(ag, np.zeros((2, 2)), None), [0.75, -0.25])
+
+
 def test_dense_reward_is_minus_the_distance_in_step_and_relabelling_success_unchanged():
     from envs.goal_env import TrainingReward
 

@@ -272,3 +272,29 @@ def test_steps_to_success_reads_exploring_episodes_or_the_greedy_evaluation():
     assert steps_to_success(history, "win_rate", 0.9) == 1000
     assert steps_to_success(history, "train_success", 0.9) == 2000
     assert steps_to_success(history, "win_rate", 1.01) is None
+
+
+@pytest.mark.parametrize("method", ["ihrl", "flat_her"])
+def test_action_penalty_reaches_every_relabelled_reward(tmp_path, method):
+    """Both methods' buffers: a hindsight reward is the new goal's reward minus the stored
+    action's charge (flat HER through the copied infos, the hierarchy's buffer from the
+    stored actions), the charge the step itself paid."""
+    from envs.goal_env import action_charge
+
+    config = tiny_config(method=method, action_penalty=2.0, worker_hindsight=True)
+    training = train_neural.start(config, tmp_path / "run")
+    training.model.learning_starts = 10_000  # collect only
+    training.model.learn(300)
+    buffer = training.model.replay_buffer
+    compute = training.vec_env.envs[0].get_wrapper_attr("compute_reward")
+    np.random.seed(0)
+    samples = buffer.sample(256)
+    nxt = samples.next_observations
+    assert (action_charge(samples.actions.numpy(), 2.0) > 0).all()
+    if method == "flat_her":
+        goals, reached = nxt["desired_goal"].numpy(), nxt["achieved_goal"].numpy()
+        base = compute(reached, goals, None)
+        charges = action_charge(samples.actions.numpy(), 2.0)
+        np.testing.assert_allclose(samples.rewards.view(-1).numpy(), base - charges, rtol=1e-5)
+    else:  # the buffer's own relabelling: tests/test_neural.py
+        assert buffer.action_penalty == 2.0

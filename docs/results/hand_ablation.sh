@@ -27,6 +27,8 @@ row 7_utd_1 --config hand_dense_4goals --train-freq 1
 row 8_batch_256 --config hand_dense_4goals --batch-size 256
 row 9_width_256 --config hand_dense_4goals --net-arch 256 256
 row 10_her_goals_8 --config hand_dense_4goals --her-goals 8
+# the HER paper's action penalty (1.0, there on the actor's loss; here on the reward)
+row 11_action_penalty_1 --config hand_dense_4goals --action-penalty 1
 python - "$out" <<'PY'
 import json, sys
 from pathlib import Path
@@ -41,7 +43,7 @@ for run in sorted(Path(sys.argv[1]).iterdir()):
         "changed": {
             k: config[k]
             for k in ("algo", "reward", "dense_scale", "standardize_inputs", "gamma",
-                      "train_freq", "batch_size", "net_arch", "her_goals")
+                      "train_freq", "batch_size", "net_arch", "her_goals", "action_penalty")
         },
         "train_win_rate": summary["train_win_rate"],
         "best_train_win_rate": max(r["win_rate"] for r in rows),
