@@ -98,8 +98,12 @@ def fit_training_uvfa(training: GridTraining, unseen: np.ndarray):
 
 
 # --------------------------------------------------------------------- methods
-def method_agent(method, training, unseen, predicted) -> tuple[TabularHierarchy, TabularParams]:
-    """The starting point of ``method``: one independent learner copy per unseen goal."""
+def method_agent(
+    method, training, unseen, predicted, master_init: float = 0.0
+) -> tuple[TabularHierarchy, TabularParams]:
+    """The starting point of ``method``: one independent learner copy per unseen goal. The
+    hierarchy's master starts every code of an unseen goal's first choice at ``master_init``
+    (see :class:`GeneralizeConfig`)."""
     n_copies, spec, config = len(unseen), training.spec, training.config
     params = TabularParams(
         **{f.name: getattr(config, f.name) for f in dataclasses.fields(TabularParams)}
@@ -114,6 +118,7 @@ def method_agent(method, training, unseen, predicted) -> tuple[TabularHierarchy,
         agent.goal_slot = np.zeros(spec.n_states, dtype=np.int64)
         return agent, params
     agent = training.agent.replicate(n_copies, goals=unseen)
+    agent.master_q[..., config.codes, :] = master_init  # held index K: no code followed yet
     if method == "ihrl_uvfa":
         seed_uvfa_code(agent, unseen, predicted, config.gamma)
         params.codes += 1
@@ -143,7 +148,7 @@ def adapt(
     the budget, a greedy evaluation after each (from the maze's first start)."""
     spec, config = training.spec, training.config
     limit = config.time_limit(spec)
-    agent, params = method_agent(method, training, unseen, predicted)
+    agent, params = method_agent(method, training, unseen, predicted, gen.adapt_master_init)
     copies = np.arange(len(unseen))
     env = BatchedGridMaze(spec, len(unseen), limit, seed=config.seed)
     rng = np.random.default_rng(config.seed)

@@ -264,6 +264,14 @@ class GeneralizeConfig:
     adapt_eps: float = param(
         0.05, "worker exploration while adapting, every method alike", low=0.0, high=1.0
     )
+    adapt_master_init: float = param(
+        0.0,
+        "the hierarchy's initial master value of every code for an unseen goal (ihrl, "
+        "mlsh_warmup): 0, a goal not reached yet, keeps the first code that reaches it; the "
+        "training's optimistic 1.0 tries every code, even after one has reached the goal",
+        low=-100.0,
+        high=100.0,
+    )
     methods: list[GridMethod] = param(list(GRID_METHODS), "methods to compare")
     zero_shot_draws: int = param(
         20, "greedy evaluations before adapting, over which zero-shot success is averaged", low=1

@@ -117,6 +117,28 @@ def test_scratch_starts_like_the_hierarchys_worker_and_scratch_zero_from_zero():
     assert (zero.worker_q == 0.0).all()
 
 
+def test_the_adapting_master_keeps_the_first_code_that_reaches_an_unseen_goal():
+    """Every code of an unseen goal's first choice starts at ``adapt_master_init``: at 0 an
+    episode that reached the goal with code 2 makes code 2 the choice; at the training's
+    optimistic 1.0 the untried codes still look better and the master moves on."""
+    from experiments.generalize_grid import method_agent, unseen_goal_ids
+    from experiments.settings import GridConfig
+    from experiments.train_grid import GridTraining
+
+    training = GridTraining(GridConfig(maze="open", codes=4, steps=10))
+    unseen = unseen_goal_ids(training)[:1]
+    start, none = training.spec.index(training.spec.starts[0]), 4
+    chosen = []
+    for init in (0.0, 1.0):
+        agent, _ = method_agent("ihrl", training, unseen, None, master_init=init)
+        assert (agent.master_values(0, start, unseen, none) == init).all()
+        z = np.zeros(1, dtype=np.int64)
+        reached = (z, z + start, unseen, z + none, z + 2, np.full(1, 0.9**5), z + 6, z, z + 1)
+        agent.master_update(reached, lr=0.3, gamma=0.9)
+        chosen.append(agent.master_values(0, start, unseen, none).argmax())
+    assert chosen[0] == 2 and chosen[1] != 2
+
+
 def test_uvfa_does_not_leak_held_out_values():
     spec = load_maze("four_rooms")
     train = np.array([spec.index(g) for g in spec.goals])
