@@ -1,0 +1,38 @@
+#!/usr/bin/env bash
+# The generalisation protocol with the defaults (budget 100) on two unseen mazes of long
+# shared corridors, 4 training goals, 5 seeds, methods ihrl, ihrl_uvfa and scratch: the 21x21
+# labyrinth and the 25x25 depth-first maze (docs/results/mazes/), written to
+# docs/results/generalize_long_mazes.json. Run from the repository root with the venv active:
+#   bash docs/results/generalize_long_mazes.sh            # both studies
+#   bash docs/results/generalize_long_mazes.sh NAME...    # only these; the file keeps the others
+set -euo pipefail
+out=$(mktemp -d)
+only=" $* "
+study() {  # name, maze file, then the training goals
+  local name=$1 maze=$2; shift 2
+  [[ "$only" == "  " || "$only" == *" $name "* ]] || return 0
+  for s in 0 1 2 3 4; do
+    ihrl generalize grid --maze "$maze" --train-goals "$@" --codes $# --seed "$s" \
+      --methods ihrl ihrl_uvfa scratch --out "$out/$name/seed$s" --no-progress > /dev/null
+  done
+}
+study labyrinth_4goals docs/results/mazes/labyrinth.txt 5,17 13,19 1,14 17,3
+study dfs25_4goals docs/results/mazes/dfs25.txt 6,9 21,20 19,23 5,6
+flock /tmp/ihrl-generalize-long.lock python - "$out" <<'PY'  # parallel invocations merge in turn
+import json, sys
+from pathlib import Path
+from experiments.rundir import write_json
+from experiments.stats import aggregate
+keys = ("zero_shot_win_rate", "median_episodes_to_solve", "solved_within_budget", "final_win_rate")
+results = Path("docs/results/generalize_long_mazes.json")
+out = json.loads(results.read_text()) if results.exists() else {}
+for study in sorted(Path(sys.argv[1]).iterdir()):
+    runs = [json.loads((d / "generalization.json").read_text()) for d in sorted(study.iterdir())]
+    out[study.name] = {
+        "n_unseen_goals": runs[0]["n_unseen_goals"],
+        **{m: {k: aggregate([r["methods"][m][k] for r in runs]) for k in keys}
+           for m in runs[0]["methods"]},
+    }
+write_json(results, dict(sorted(out.items())))
+PY
+rm -rf "$out"
