@@ -1,23 +1,30 @@
 #!/usr/bin/env bash
 # The generalisation protocol with the defaults (budget 100) on two unseen mazes of long
 # shared corridors, 4 training goals, 5 seeds, methods ihrl, ihrl_uvfa and scratch: the 21x21
-# labyrinth and the 25x25 depth-first maze (docs/results/mazes/), written to
+# labyrinth and the 25x25 depth-first maze (docs/results/mazes/), and plain ihrl with the
+# adapting master's previous optimistic start, written to
 # docs/results/generalize_long_mazes.json. Run from the repository root with the venv active:
-#   bash docs/results/generalize_long_mazes.sh            # both studies
+#   bash docs/results/generalize_long_mazes.sh            # every study
 #   bash docs/results/generalize_long_mazes.sh NAME...    # only these; the file keeps the others
 set -euo pipefail
 out=$(mktemp -d)
 only=" $* "
-study() {  # name, maze file, then the training goals
-  local name=$1 maze=$2; shift 2
+study() {  # name, maze file, "other arguments", then the training goals
+  local name=$1 maze=$2 other=$3; shift 3
   [[ "$only" == "  " || "$only" == *" $name "* ]] || return 0
   for s in 0 1 2 3 4; do
-    ihrl generalize grid --maze "$maze" --train-goals "$@" --codes $# --seed "$s" \
-      --methods ihrl ihrl_uvfa scratch --out "$out/$name/seed$s" --no-progress > /dev/null
+    # shellcheck disable=SC2086  # $other holds several arguments
+    ihrl generalize grid --maze "$maze" --train-goals "$@" --codes $# --seed "$s" $other \
+      --out "$out/$name/seed$s" --no-progress > /dev/null
   done
 }
-study labyrinth_4goals docs/results/mazes/labyrinth.txt 5,17 13,19 1,14 17,3
-study dfs25_4goals docs/results/mazes/dfs25.txt 6,9 21,20 19,23 5,6
+lab=(docs/results/mazes/labyrinth.txt) dfs=(docs/results/mazes/dfs25.txt)
+study labyrinth_4goals "${lab[@]}" "--methods ihrl ihrl_uvfa scratch" 5,17 13,19 1,14 17,3
+study dfs25_4goals "${dfs[@]}" "--methods ihrl ihrl_uvfa scratch" 6,9 21,20 19,23 5,6
+# the adapting master at the training's optimistic start (the previous protocol)
+opt="--methods ihrl --adapt-master-init 1"
+study labyrinth_4goals_adapt_optimistic "${lab[@]}" "$opt" 5,17 13,19 1,14 17,3
+study dfs25_4goals_adapt_optimistic "${dfs[@]}" "$opt" 6,9 21,20 19,23 5,6
 flock /tmp/ihrl-generalize-long.lock python - "$out" <<'PY'  # parallel invocations merge in turn
 import json, sys
 from pathlib import Path
