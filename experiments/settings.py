@@ -41,7 +41,7 @@ class GridConfig(TabularParams):
         20,
         "beta applies as given on mazes whose longest shortest path D is at most this many "
         "moves and is scaled by it / D beyond, so a whole path's posterior charge (at most "
-        "beta log K a step) stays below a far goal's value (0: never scaled)",
+        "beta log K a step) stays what it is on such a maze (0: never scaled)",
         low=0,
     )
     train_goals: list[list[int]] = param([], "training goal cells R,C (empty: the maze's G cells)")
