@@ -227,16 +227,22 @@ class MazeSpec:
         r, c = cell
         return [(r + dr, c + dc) for dr, dc in MOVES if self.is_free((r + dr, c + dc))]
 
+    @property
+    def longest_path(self) -> int:
+        """D, the longest shortest path in moves (at least 1): the defaults that follow the
+        maze (time limit, discount, the grid's posterior weight) are read off it."""
+        return max(1, int(self.distances.max()))
+
     def default_time_limit(self) -> int:
         """Generous but finite: four times the longest shortest path, at least 50 steps."""
-        return max(50, 4 * int(self.distances.max()))
+        return max(50, 4 * self.longest_path)
 
     def default_discount(self) -> float:
         """``max(0.95, 1 - 1/D)`` for the longest shortest path D: the farthest cell keeps
         about a third (1/e) of a reached goal's value, as at 0.95 on the 20-move four rooms.
         At 0.95 a goal 84 moves away is worth 0.013, less than one step's posterior charge,
         and the workers of a 21x21 labyrinth stopped short of it."""
-        return max(0.95, 1.0 - 1.0 / max(1, int(self.distances.max())))
+        return max(0.95, 1.0 - 1.0 / self.longest_path)
 
     @cached_property
     def distances(self) -> np.ndarray:

@@ -111,8 +111,7 @@ class GridConfig(TabularParams):
         discount, ``beta`` is scaled by ``beta_horizon / D`` where the longest shortest path D
         is longer (and ``beta_horizon`` set to 0), so resolving again changes nothing and the
         run directory records the values used."""
-        longest = max(1, int(spec.distances.max()))
-        scale = min(1.0, self.beta_horizon / longest) if self.beta_horizon else 1.0
+        scale = min(1.0, self.beta_horizon / spec.longest_path) if self.beta_horizon else 1.0
         return dataclasses.replace(
             self,
             gamma=self.gamma or spec.default_discount(),
