@@ -50,7 +50,8 @@ class GridConfig(TabularParams):
     steps: int = param(
         0,
         "vector steps at most (env steps = steps x n_envs); 0: from the maze, 100 per free "
-        "cell and at least 3000",
+        "cell, at least 25 per move of its longest shortest path per training goal, and at "
+        "least 3000",
         low=0,
     )
     solved_patience: int = param(
@@ -133,8 +134,12 @@ class GridConfig(TabularParams):
         )
 
     def step_cap(self, spec: MazeSpec) -> int:
-        """The training budget: ``steps``, or one that grows with the maze."""
-        return self.steps or max(3000, 100 * spec.n_states)
+        """The training budget: ``steps``, or one that grows with the maze: with its cells,
+        and, where a few cells make long paths (a coiled corridor), with the moves every
+        goal's episodes take, D per goal, which the cells understate."""
+        return self.steps or max(
+            3000, 100 * spec.n_states, 25 * spec.longest_path * len(spec.goals)
+        )
 
 
 @dataclass

@@ -145,6 +145,22 @@ def test_discount_and_posterior_weight_follow_the_longest_shortest_path(tmp_path
     )
 
 
+def test_step_cap_grows_with_the_cells_and_with_every_goal_s_longest_path():
+    """100 vector steps per free cell (four rooms: 104 cells), unless a few cells make long
+    paths: a 50-move corridor's 51 cells with 8 goals get 25 x 50 x 8; an explicit ``steps``
+    wins."""
+    from envs.maze import load_maze
+
+    assert GridConfig(maze="four_rooms").step_cap(load_maze("four_rooms")) == 10_400
+    line = "#" + "." * 50 + "S" + "#"
+    corridor = load_maze("\n".join(["#" * 53, line, "#" * 53]))
+    assert corridor.longest_path == 50 and corridor.n_states == 51
+    assert GridConfig().step_cap(corridor.with_goals([(1, 1)])) == 5_100
+    eight = corridor.with_goals([(1, c) for c in range(1, 50, 6)][:8])
+    assert len(eight.goals) == 8 and GridConfig().step_cap(eight) == 10_000
+    assert GridConfig(steps=7).step_cap(eight) == 7
+
+
 @pytest.mark.parametrize(
     "argv, words",
     [

@@ -217,3 +217,24 @@ def test_successor_walk_reaches_every_goal_and_uses_only_observed_moves():
     seen[2] = -1  # nothing observed from the middle cell: it is a dead end
     walk = successor_steps(seen, np.array([4]))[:, 0]
     assert walk[3] == 1 and walk[2] == 2 * 5 and walk[0] == walk[1] == 2 * 5
+
+
+def test_seeded_values_lead_past_what_training_saw_to_the_nearest_untried_move():
+    """A corridor training walked only up to its goal at cell 3: for a goal further on, no
+    observed path leads there, so the seed sends a greedy walk to cell 3 (the nearest untried
+    moves, each worth 1) instead of leaving it where the prediction is blind; a goal the
+    observed moves reach keeps the plain seed, gamma V_hat past each move."""
+    from uvfa.factorization import successor_steps
+
+    corridor = MazeSpec.from_text("#########\n#S......#\n#########")
+    seen = corridor.transitions.copy()
+    seen[3:] = -1  # nothing observed from the old goal on
+    gamma, right = 0.9, 3
+    far = seeded_q(successor_steps(seen, np.array([6]))[:, 0], 6, seen, gamma)
+    assert (far[:3].argmax(axis=1) == right).all()
+    np.testing.assert_array_equal(far[3], np.ones(4))
+    np.testing.assert_allclose(far[2], gamma * np.array([gamma, gamma, gamma**2, 1.0]))
+    near = successor_steps(seen, np.array([2]))[:, 0]
+    nxt = np.where(seen >= 0, seen, np.arange(len(seen))[:, None])
+    plain = np.where(nxt == 2, 1.0, gamma * gamma ** (np.maximum(near, 1.0) - 1.0)[nxt])
+    np.testing.assert_array_equal(seeded_q(near, 2, seen, gamma)[:3], plain[:3])

@@ -270,10 +270,34 @@ def greedy_reach(predicted_steps: np.ndarray, goal_id: int, transitions: np.ndar
     return states == goal_id
 
 
+def moves_to(transitions: np.ndarray, targets: np.ndarray) -> np.ndarray:
+    """(S,) the fewest observed moves from each state to one where ``targets`` (S,) holds,
+    infinite where no observed path leads there."""
+    nxt = observed_moves(transitions)
+    steps = np.where(targets, 0.0, np.inf)
+    while True:
+        closer = np.minimum(steps, 1.0 + steps[nxt].min(axis=1))
+        if np.array_equal(closer, steps):
+            return steps
+        steps = closer
+
+
 def seeded_q(
     predicted_steps: np.ndarray, goal_id: int, transitions: np.ndarray, gamma: float
 ) -> np.ndarray:
-    """Q(s, a) = 1 if the observed move reaches the goal, else gamma * V_hat(next state)."""
+    """Q(s, a) = 1 if the observed move reaches the goal, else gamma * V_hat(next state).
+
+    From a state no observed path connects to the goal (a goal past the farthest cell
+    training went to) the prediction cannot say the way: there an untried move is worth 1,
+    as it may lead to the goal (optimism in the face of the unknown, as the worker's
+    optimistic start), and an observed one gamma times the best value past it, so the worker
+    walks to the nearest untried move and tries it rather than wandering."""
     v_hat = gamma ** (np.maximum(predicted_steps, 1.0) - 1.0)
     nxt = observed_moves(transitions)
-    return np.where(nxt == goal_id, 1.0, gamma * v_hat[nxt])
+    q = np.where(nxt == goal_id, 1.0, gamma * v_hat[nxt])
+    cut_off = np.isinf(moves_to(transitions, np.arange(len(transitions)) == goal_id))
+    if cut_off.any():
+        untried = transitions < 0
+        v_explore = gamma ** moves_to(transitions, untried.any(axis=1))  # 0 where none left
+        q[cut_off] = np.where(untried, 1.0, gamma * v_explore[nxt])[cut_off]
+    return q

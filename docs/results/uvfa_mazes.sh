@@ -1,7 +1,8 @@
 #!/usr/bin/env bash
 # Training with the defaults and UVFA zero-shot on mazes that are no built-in
 # (docs/results/mazes/: winding corridors 15x15, two rooms 11x13, a 25x25 depth-first maze with
-# a twentieth of its walls knocked through and a 25x25 maze of sixteen rooms with random doors),
+# a twentieth of its walls knocked through, a 25x25 maze of sixteen rooms with random doors and
+# a 17x17 coiled corridor, one 126-move path),
 # as a new user would give them: `ihrl generalize grid --maze FILE --train-goals ... --codes N`,
 # 4 and 8 training goals, 5 seeds, method ihrl_uvfa; written to docs/results/uvfa_mazes.json.
 # Run from the repository root with the venv active:
@@ -26,6 +27,8 @@ study dfs25_4goals docs/results/mazes/dfs25.txt 6,9 21,20 19,23 5,6
 study dfs25_8goals docs/results/mazes/dfs25.txt 6,9 21,20 20,9 5,6 5,5 3,3 14,9 19,23
 study rooms25_4goals docs/results/mazes/rooms25.txt 8,11 21,15 23,21 6,22
 study rooms25_8goals docs/results/mazes/rooms25.txt 8,11 21,15 23,21 7,8 6,22 3,20 15,17 20,8
+study coil17_4goals docs/results/mazes/coil17.txt 12,13 8,11 15,9 7,15
+study coil17_8goals docs/results/mazes/coil17.txt 15,5 7,11 1,6 15,9 13,8 3,3 11,15 8,5
 flock /tmp/ihrl-uvfa-mazes.lock python - "$out" <<'PY'  # parallel invocations merge in turn
 import json, sys
 from pathlib import Path
