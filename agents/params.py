@@ -48,10 +48,12 @@ class CoreParams:
     lam: float = param(0.05, "weight of the planner's switch penalty", low=0.0, high=100.0)
 
 
-def redefault(cls: type, name: str, default: Any) -> Any:
-    """``cls``'s field ``name`` with another default; description and range stay declared once."""
+def redefault(cls: type, name: str, default: Any, help: str | None = None) -> Any:
+    """``cls``'s field ``name`` with another default; the range stays declared once, and so
+    does the description unless ``help`` says what a subclass does with the value."""
     (base,) = (f for f in dataclasses.fields(cls) if f.name == name)
-    return dataclasses.field(default=default, metadata=base.metadata)
+    meta = base.metadata if help is None else {**base.metadata, "help": help}
+    return dataclasses.field(default=default, metadata=meta)
 
 
 @dataclass

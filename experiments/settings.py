@@ -11,7 +11,7 @@ import dataclasses
 from dataclasses import dataclass
 from typing import Literal
 
-from agents.params import NeuralParams, TabularParams, param
+from agents.params import NeuralParams, TabularParams, param, redefault
 from envs.maze import DEFAULT_MAZE, MazeSpec, load_maze
 from experiments.config import ConfigError, check_memory
 from experiments.worlds import WorldSettings
@@ -36,6 +36,13 @@ class GridConfig(TabularParams):
         "shortest path D (far goals keep their value)",
         low=0.0,
         high=1.0,
+    )
+    beta: float = redefault(
+        TabularParams,
+        "beta",
+        TabularParams.beta,
+        help="weight of the posterior (MI) reward, as given on mazes whose longest shortest path "
+        "is at most beta_horizon moves, scaled by beta_horizon / D on longer ones",
     )
     beta_horizon: int = param(
         20,
