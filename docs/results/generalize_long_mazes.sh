@@ -2,7 +2,8 @@
 # The generalisation protocol with the defaults (budget 100) on two unseen mazes of long
 # shared corridors, 4 training goals, 5 seeds, methods ihrl, ihrl_uvfa and scratch: the 21x21
 # labyrinth and the 25x25 depth-first maze (docs/results/mazes/), and plain ihrl with the
-# adapting master's previous optimistic start, written to
+# adapting master's previous optimistic start; for contrast, an open 19x19 cave of pillars
+# (cave19.txt, goals drawn at random as a new user might); written to
 # docs/results/generalize_long_mazes.json. Run from the repository root with the venv active:
 #   bash docs/results/generalize_long_mazes.sh            # every study
 #   bash docs/results/generalize_long_mazes.sh NAME...    # only these; the file keeps the others
@@ -21,6 +22,7 @@ study() {  # name, maze file, "other arguments", then the training goals
 lab=(docs/results/mazes/labyrinth.txt) dfs=(docs/results/mazes/dfs25.txt)
 study labyrinth_4goals "${lab[@]}" "--methods ihrl ihrl_uvfa scratch" 5,17 13,19 1,14 17,3
 study dfs25_4goals "${dfs[@]}" "--methods ihrl ihrl_uvfa scratch" 6,9 21,20 19,23 5,6
+study cave19_4goals docs/results/mazes/cave19.txt "--methods ihrl ihrl_uvfa scratch" 13,14 9,7 17,2 8,13
 # the adapting master at the training's optimistic start (the previous protocol)
 opt="--methods ihrl --adapt-master-init 1"
 study labyrinth_4goals_adapt_optimistic "${lab[@]}" "$opt" 5,17 13,19 1,14 17,3
