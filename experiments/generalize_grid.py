@@ -120,17 +120,20 @@ def method_agent(
     agent = training.agent.replicate(n_copies, goals=unseen)
     agent.master_q[..., config.codes, :] = master_init  # held index K: no code followed yet
     if method == "ihrl_uvfa":
-        seed_uvfa_code(agent, unseen, predicted, config.gamma)
+        seed_uvfa_code(agent, unseen, predicted, config.gamma, spec.free_cells)
         params.codes += 1
     return agent, params
 
 
-def seed_uvfa_code(agent: TabularHierarchy, unseen: np.ndarray, predicted, gamma: float) -> None:
+def seed_uvfa_code(
+    agent: TabularHierarchy, unseen: np.ndarray, predicted, gamma: float, cells
+) -> None:
     """One new code per unseen goal whose worker values are the UVFA prediction, and master
     values that prefer it wherever it is decided (whichever code is being followed); then the
     hierarchy adapts as usual."""
+    cells = np.array(cells, dtype=float)
     seeds = np.stack(
-        [seeded_q(predicted[:, j], g, agent.seen_next, gamma) for j, g in enumerate(unseen)]
+        [seeded_q(predicted[:, j], g, agent.seen_next, gamma, cells) for j, g in enumerate(unseen)]
     )
     agent.worker_q = np.concatenate([agent.worker_q, seeds[:, :, None, :]], axis=2)
     agent.worker_visits = np.pad(agent.worker_visits, ((0, 0), (0, 0), (0, 1), (0, 0)))

@@ -35,7 +35,7 @@ def test_uvfa_predicts_unseen_goals_on_the_open_room():
     assert np.abs(predicted - true).mean() < 1.5  # steps, over every state
     # the seeded values lead a greedy agent to each unseen goal along a shortest path
     for j, goal in enumerate(unseen):
-        q = seeded_q(predicted[:, j], goal, spec.transitions, 0.95)
+        q = seeded_q(predicted[:, j], goal, spec.transitions, 0.95, cells)
         s, steps = spec.index(spec.starts[0]), 0
         while s != goal and steps < 40:
             s, steps = spec.transitions[s, q[s].argmax()], steps + 1
@@ -174,7 +174,7 @@ def test_landmark_bound_is_exact_behind_a_landmark_and_follows_the_walls():
     true = spec.distances[:, unseen]
     assert (bound <= true + 1e-9).all()
     for j, goal in enumerate(unseen):
-        q = seeded_q(bound[:, j], goal, spec.transitions, 0.95)
+        q = seeded_q(bound[:, j], goal, spec.transitions, 0.95, np.array(spec.free_cells, float))
         s, steps = spec.index(spec.starts[0]), 0
         while s != goal and steps < 60:
             s = spec.transitions[s, int(np.argmax(q[s]))]
@@ -208,7 +208,8 @@ def test_successor_walk_reaches_every_goal_and_uses_only_observed_moves():
     steps = successor_steps(spec.transitions, goals)
     true = spec.distances.astype(float)
     assert (steps >= true).all() and np.abs(steps - true).mean() < 0.5
-    assert all(greedy_reach(steps[:, g], g, spec.transitions).all() for g in goals)
+    cells = np.array(spec.free_cells, float)
+    assert all(greedy_reach(steps[:, g], g, spec.transitions, cells).all() for g in goals)
     corridor = MazeSpec.from_text("#######\n#S....#\n#######")
     np.testing.assert_array_equal(
         successor_steps(corridor.transitions, np.arange(5)), corridor.distances
@@ -219,22 +220,24 @@ def test_successor_walk_reaches_every_goal_and_uses_only_observed_moves():
     assert walk[3] == 1 and walk[2] == 2 * 5 and walk[0] == walk[1] == 2 * 5
 
 
-def test_seeded_values_lead_past_what_training_saw_to_the_nearest_untried_move():
-    """A corridor training walked only up to its goal at cell 3: for a goal further on, no
-    observed path leads there, so the seed sends a greedy walk to cell 3 (the nearest untried
-    moves, each worth 1) instead of leaving it where the prediction is blind; a goal the
-    observed moves reach keeps the plain seed, gamma V_hat past each move."""
+def test_seeded_values_lead_past_what_training_saw_towards_the_goal():
+    """A corridor training walked only up to its goal at cell 3: for a goal further on, which
+    no observed move enters, the seed sends a greedy walk to cell 3, whose untried moves are
+    worth gamma^(moves to the goal in a straight line - 1), instead of leaving it where the
+    prediction is blind; a goal an observed move enters keeps the plain seed, gamma V_hat
+    past each move."""
     from uvfa.factorization import successor_steps
 
     corridor = MazeSpec.from_text("#########\n#S......#\n#########")
+    cells = np.array(corridor.free_cells, float)
     seen = corridor.transitions.copy()
     seen[3:] = -1  # nothing observed from the old goal on
     gamma, right = 0.9, 3
-    far = seeded_q(successor_steps(seen, np.array([6]))[:, 0], 6, seen, gamma)
+    far = seeded_q(successor_steps(seen, np.array([6]))[:, 0], 6, seen, gamma, cells)
     assert (far[:3].argmax(axis=1) == right).all()
-    np.testing.assert_array_equal(far[3], np.ones(4))
-    np.testing.assert_allclose(far[2], gamma * np.array([gamma, gamma, gamma**2, 1.0]))
+    np.testing.assert_allclose(far[3], np.full(4, gamma**2))  # 3 moves from the goal
+    np.testing.assert_allclose(far[2], np.array([gamma**4, gamma**4, gamma**5, gamma**3]))
     near = successor_steps(seen, np.array([2]))[:, 0]
     nxt = np.where(seen >= 0, seen, np.arange(len(seen))[:, None])
     plain = np.where(nxt == 2, 1.0, gamma * gamma ** (np.maximum(near, 1.0) - 1.0)[nxt])
-    np.testing.assert_array_equal(seeded_q(near, 2, seen, gamma)[:3], plain[:3])
+    np.testing.assert_array_equal(seeded_q(near, 2, seen, gamma, cells), plain)

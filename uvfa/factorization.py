@@ -211,7 +211,8 @@ def fit_uvfa(
             pred = predict(j, *fold)
             errs.append(np.abs(pred - distances[:, j])[mask[:, j]].mean())
             if transitions is not None:
-                reached.append(greedy_reach(pred, goal_ids[j], transitions)[mask[:, j]].mean())
+                reach = greedy_reach(pred, goal_ids[j], transitions, cells)
+                reached.append(reach[mask[:, j]].mean())
         return -float(np.mean(reached)) if reached else 0.0, float(np.mean(errs))
 
     def bilinear(feature_set, ridge):
@@ -259,10 +260,12 @@ def fit_uvfa(
     )
 
 
-def greedy_reach(predicted_steps: np.ndarray, goal_id: int, transitions: np.ndarray):
+def greedy_reach(
+    predicted_steps: np.ndarray, goal_id: int, transitions: np.ndarray, cells: np.ndarray
+):
     """(S,) whether a greedy walk on the values seeded from ``predicted_steps`` reaches the
     goal from each state within twice the number of states' steps (every walk at once)."""
-    q = seeded_q(predicted_steps, goal_id, transitions, 0.95)  # any gamma: same argmax
+    q = seeded_q(predicted_steps, goal_id, transitions, 0.95, cells)  # any gamma: same argmax
     moves, states = observed_moves(transitions), np.arange(len(transitions))
     for _ in range(2 * len(transitions)):
         nxt = moves[states, q[states].argmax(axis=1)]
@@ -270,11 +273,11 @@ def greedy_reach(predicted_steps: np.ndarray, goal_id: int, transitions: np.ndar
     return states == goal_id
 
 
-def moves_to(transitions: np.ndarray, targets: np.ndarray) -> np.ndarray:
-    """(S,) the fewest observed moves from each state to one where ``targets`` (S,) holds,
-    infinite where no observed path leads there."""
+def moves_to(transitions: np.ndarray, cost: np.ndarray) -> np.ndarray:
+    """(S,) the least over states t of ``cost[t]`` plus the observed moves from each state to
+    t (infinite where no observed path leads to a state of finite cost)."""
     nxt = observed_moves(transitions)
-    steps = np.where(targets, 0.0, np.inf)
+    steps = np.asarray(cost, dtype=float)
     while True:
         closer = np.minimum(steps, 1.0 + steps[nxt].min(axis=1))
         if np.array_equal(closer, steps):
@@ -283,21 +286,26 @@ def moves_to(transitions: np.ndarray, targets: np.ndarray) -> np.ndarray:
 
 
 def seeded_q(
-    predicted_steps: np.ndarray, goal_id: int, transitions: np.ndarray, gamma: float
+    predicted_steps: np.ndarray,
+    goal_id: int,
+    transitions: np.ndarray,
+    gamma: float,
+    cells: np.ndarray,
 ) -> np.ndarray:
     """Q(s, a) = 1 if the observed move reaches the goal, else gamma * V_hat(next state).
 
-    From a state no observed path connects to the goal (a goal past the farthest cell
-    training went to) the prediction cannot say the way: there an untried move is worth 1,
-    as it may lead to the goal (optimism in the face of the unknown, as the worker's
-    optimistic start), and an observed one gamma times the best value past it, so the worker
-    walks to the nearest untried move and tries it rather than wandering."""
-    v_hat = gamma ** (np.maximum(predicted_steps, 1.0) - 1.0)
+    A goal no observed move enters (past the farthest cell training went to, ``cells`` each
+    state's (row, col)) has no prediction to follow: there an untried move from s is worth
+    what it would be if it began a straight path to the goal, gamma^(|dr| + |dc| - 1), never
+    less than its true value (optimism in the face of the unknown, as the worker's optimistic
+    start, but no more than the grid allows), and an observed move gamma times the best value
+    past it, so the worker walks to the untried move that may lie nearest the goal and tries
+    it rather than wandering."""
     nxt = observed_moves(transitions)
-    q = np.where(nxt == goal_id, 1.0, gamma * v_hat[nxt])
-    cut_off = np.isinf(moves_to(transitions, np.arange(len(transitions)) == goal_id))
-    if cut_off.any():
-        untried = transitions < 0
-        v_explore = gamma ** moves_to(transitions, untried.any(axis=1))  # 0 where none left
-        q[cut_off] = np.where(untried, 1.0, gamma * v_explore[nxt])[cut_off]
-    return q
+    if (transitions == goal_id).any():  # an observed move enters the goal
+        v_hat = gamma ** (np.maximum(predicted_steps, 1.0) - 1.0)
+        return np.where(nxt == goal_id, 1.0, gamma * v_hat[nxt])
+    untried = transitions < 0
+    bound = np.maximum(np.abs(cells - cells[goal_id]).sum(axis=1), 1.0)  # moves, at least
+    steps = moves_to(transitions, np.where(untried.any(axis=1), bound, np.inf))
+    return np.where(untried, gamma ** (bound - 1.0)[:, None], gamma ** steps[nxt])
