@@ -2,7 +2,8 @@
 # Training with the defaults and UVFA zero-shot on mazes that are no built-in
 # (docs/results/mazes/: winding corridors 15x15, two rooms 11x13, a 25x25 depth-first maze with
 # a twentieth of its walls knocked through, a 25x25 maze of sixteen rooms with random doors and
-# a 17x17 coiled corridor, one 126-move path),
+# a 17x17 coiled corridor, one 126-move path; a 25x25 cellular-automaton cave and an 11x35 row of
+# six rooms with one-cell doors, goals drawn at random),
 # as a new user would give them: `ihrl generalize grid --maze FILE --train-goals ... --codes N`,
 # 4 and 8 training goals, 5 seeds, method ihrl_uvfa; written to docs/results/uvfa_mazes.json.
 # Run from the repository root with the venv active:
@@ -29,6 +30,10 @@ study rooms25_4goals docs/results/mazes/rooms25.txt 8,11 21,15 23,21 6,22
 study rooms25_8goals docs/results/mazes/rooms25.txt 8,11 21,15 23,21 7,8 6,22 3,20 15,17 20,8
 study coil17_4goals docs/results/mazes/coil17.txt 12,13 8,11 15,9 7,15
 study coil17_8goals docs/results/mazes/coil17.txt 15,5 7,11 1,6 15,9 13,8 3,3 11,15 8,5
+study cave25_4goals docs/results/mazes/cave25.txt 18,22 13,4 22,14 12,4
+study cave25_8goals docs/results/mazes/cave25.txt 22,11 12,2 3,1 22,14 20,7 6,6 18,19 12,19
+study long11x35_4goals docs/results/mazes/long11x35.txt 7,28 5,21 9,20 5,8
+study long11x35_8goals docs/results/mazes/long11x35.txt 9,16 5,5 1,10 9,19 8,15 2,8 7,25 5,17
 flock /tmp/ihrl-uvfa-mazes.lock python - "$out" <<'PY'  # parallel invocations merge in turn
 import json, sys
 from pathlib import Path
