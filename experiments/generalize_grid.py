@@ -126,11 +126,16 @@ def method_agent(
 
 
 def seed_uvfa_code(
-    agent: TabularHierarchy, unseen: np.ndarray, predicted, gamma: float, cells
+    agent: TabularHierarchy,
+    unseen: np.ndarray,
+    predicted: np.ndarray,
+    gamma: float,
+    cells: list[tuple[int, int]],
 ) -> None:
-    """One new code per unseen goal whose worker values are the UVFA prediction, and master
-    values that prefer it wherever it is decided (whichever code is being followed); then the
-    hierarchy adapts as usual."""
+    """One new code per unseen goal whose worker values are the UVFA prediction (``cells``:
+    each state's (row, col), for a goal training never entered), and master values that
+    prefer it wherever it is decided (whichever code is being followed); then the hierarchy
+    adapts as usual."""
     cells = np.array(cells, dtype=float)
     seeds = np.stack(
         [seeded_q(predicted[:, j], g, agent.seen_next, gamma, cells) for j, g in enumerate(unseen)]

@@ -21,7 +21,8 @@
    the walls. A greedy walk on M reaches its goal from every connected state (see
    :func:`successor_values`), which no bound from a few landmarks can promise; its length is
    the predicted steps-to-go.
-4. Predict d(s, g') for an unseen goal; seed Q(s, a) through the observed transitions.
+4. Predict d(s, g') for an unseen goal; seed Q(s, a) through the observed transitions (for a
+   goal no observed move enters, optimistically: an untried move may begin a straight path).
 """
 
 from __future__ import annotations
@@ -262,7 +263,7 @@ def fit_uvfa(
 
 def greedy_reach(
     predicted_steps: np.ndarray, goal_id: int, transitions: np.ndarray, cells: np.ndarray
-):
+) -> np.ndarray:
     """(S,) whether a greedy walk on the values seeded from ``predicted_steps`` reaches the
     goal from each state within twice the number of states' steps (every walk at once)."""
     q = seeded_q(predicted_steps, goal_id, transitions, 0.95, cells)  # any gamma: same argmax
