@@ -208,8 +208,7 @@ def test_successor_walk_reaches_every_goal_and_uses_only_observed_moves():
     steps = successor_steps(spec.transitions, goals)
     true = spec.distances.astype(float)
     assert (steps >= true).all() and np.abs(steps - true).mean() < 0.5
-    cells = np.array(spec.free_cells, float)
-    assert all(greedy_reach(steps[:, g], g, spec.transitions, cells).all() for g in goals)
+    assert all(greedy_reach(steps[:, g], g, spec.transitions).all() for g in goals)
     corridor = MazeSpec.from_text("#######\n#S....#\n#######")
     np.testing.assert_array_equal(
         successor_steps(corridor.transitions, np.arange(5)), corridor.distances

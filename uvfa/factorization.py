@@ -212,8 +212,7 @@ def fit_uvfa(
             pred = predict(j, *fold)
             errs.append(np.abs(pred - distances[:, j])[mask[:, j]].mean())
             if transitions is not None:
-                reach = greedy_reach(pred, goal_ids[j], transitions, cells)
-                reached.append(reach[mask[:, j]].mean())
+                reached.append(greedy_reach(pred, goal_ids[j], transitions)[mask[:, j]].mean())
         return -float(np.mean(reached)) if reached else 0.0, float(np.mean(errs))
 
     def bilinear(feature_set, ridge):
@@ -261,12 +260,12 @@ def fit_uvfa(
     )
 
 
-def greedy_reach(
-    predicted_steps: np.ndarray, goal_id: int, transitions: np.ndarray, cells: np.ndarray
-) -> np.ndarray:
-    """(S,) whether a greedy walk on the values seeded from ``predicted_steps`` reaches the
-    goal from each state within twice the number of states' steps (every walk at once)."""
-    q = seeded_q(predicted_steps, goal_id, transitions, 0.95, cells)  # any gamma: same argmax
+def greedy_reach(predicted_steps: np.ndarray, goal_id: int, transitions: np.ndarray) -> np.ndarray:
+    """(S,) whether a greedy walk on the values ``predicted_steps`` give (:func:`predicted_q`)
+    reaches the goal from each state within twice the number of states' steps (every walk at
+    once). Only observed moves can reach it, so the seed's optimism for a goal no observed move
+    enters (:func:`seeded_q`) would change nothing here."""
+    q = predicted_q(predicted_steps, goal_id, transitions, 0.95)  # any gamma: same argmax
     moves, states = observed_moves(transitions), np.arange(len(transitions))
     for _ in range(2 * len(transitions)):
         nxt = moves[states, q[states].argmax(axis=1)]
@@ -286,6 +285,15 @@ def moves_to(transitions: np.ndarray, cost: np.ndarray) -> np.ndarray:
         steps = closer
 
 
+def predicted_q(
+    predicted_steps: np.ndarray, goal_id: int, transitions: np.ndarray, gamma: float
+) -> np.ndarray:
+    """Q(s, a) = 1 if the observed move reaches the goal, else gamma * V_hat(next state)."""
+    v_hat = gamma ** (np.maximum(predicted_steps, 1.0) - 1.0)
+    nxt = observed_moves(transitions)
+    return np.where(nxt == goal_id, 1.0, gamma * v_hat[nxt])
+
+
 def seeded_q(
     predicted_steps: np.ndarray,
     goal_id: int,
@@ -293,7 +301,8 @@ def seeded_q(
     gamma: float,
     cells: np.ndarray,
 ) -> np.ndarray:
-    """Q(s, a) = 1 if the observed move reaches the goal, else gamma * V_hat(next state).
+    """The worker's values for an unseen goal: :func:`predicted_q` where an observed move
+    enters the goal.
 
     A goal no observed move enters (past the farthest cell training went to, ``cells`` each
     state's (row, col)) has no prediction to follow: there an untried move from s is worth
@@ -302,10 +311,9 @@ def seeded_q(
     start, but no more than the grid allows), and an observed move gamma times the best value
     past it, so the worker walks to the untried move that may lie nearest the goal and tries
     it rather than wandering."""
+    if (transitions == goal_id).any():
+        return predicted_q(predicted_steps, goal_id, transitions, gamma)
     nxt = observed_moves(transitions)
-    if (transitions == goal_id).any():  # an observed move enters the goal
-        v_hat = gamma ** (np.maximum(predicted_steps, 1.0) - 1.0)
-        return np.where(nxt == goal_id, 1.0, gamma * v_hat[nxt])
     untried = transitions < 0
     bound = np.maximum(np.abs(cells - cells[goal_id]).sum(axis=1), 1.0)  # moves, at least
     steps = moves_to(transitions, np.where(untried.any(axis=1), bound, np.inf))

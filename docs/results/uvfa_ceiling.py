@@ -52,8 +52,7 @@ def ceiling(name: str) -> dict:
 
     def zero_shot(predicted: np.ndarray) -> float:
         reached = [
-            greedy_reach(predicted[:, j], g, spec.transitions, cells)[start]
-            for j, g in enumerate(unseen)
+            greedy_reach(predicted[:, j], g, spec.transitions)[start] for j, g in enumerate(unseen)
         ]
         return float(np.mean(reached))
 
