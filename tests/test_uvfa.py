@@ -196,6 +196,19 @@ def test_uvfa_chooses_a_map_free_predictor_where_a_bilinear_fit_is_underdetermin
     np.testing.assert_array_equal(model.predict(np.array([0])), spec.distances[:, [0]])
 
 
+def test_uvfa_with_one_training_goal_predicts_from_the_observed_moves_alone():
+    """One training goal leaves no other column to fit a map or landmarks from (the fit used to
+    stop with an internal reshape error on a maze with one G): the successor walk, which uses
+    no training column, is the prediction, scored on the one goal it could leave out."""
+    spec = MazeSpec.from_text("#######\n#S...G#\n#######")
+    train = np.array([4])
+    distances = spec.distances[:, train].astype(float)
+    cells = np.array(spec.free_cells, float)
+    model = fit_uvfa(distances, distances >= 0, train, cells, transitions=spec.transitions)
+    assert model.feature_set == "successor" and model.loo_goal_mae == 0.0
+    np.testing.assert_array_equal(model.predict(np.arange(5)), spec.distances)
+
+
 def test_successor_walk_reaches_every_goal_and_uses_only_observed_moves():
     """Four rooms, every cell a goal: the greedy walk on the random walk's successor values
     reaches it from every state, never in fewer steps than the shortest path (and in exactly

@@ -44,7 +44,8 @@ def masked_als(
     Spectral start (SVD of the rescaled zero-filled table): a small random start was seen to
     stall far from the optimum.
     """
-    filled = np.where(mask, table, 0.0) / max(mask.mean(), 1e-12)
+    density = mask.mean() if mask.size else 1.0  # a fold may keep no column
+    filled = np.where(mask, table, 0.0) / max(density, 1e-12)
     left, sing, right = np.linalg.svd(filled, full_matrices=False)
     u = left[:, :rank] * np.sqrt(sing[:rank])
     v = right[:rank].T * np.sqrt(sing[:rank])
@@ -229,11 +230,14 @@ def fit_uvfa(
     def successor(j, _phi, _completed, _keep):  # no training column used: nothing to leak
         return successor_steps(transitions, goal_ids[j : j + 1])[:, 0]
 
-    candidates = {(f, r): bilinear(f, r) for f in FEATURE_SETS for r in RIDGES}
-    if len(goal_ids) > 1:
+    candidates = {}
+    if len(goal_ids) > 1:  # the map and the landmarks predict a goal from the others' columns
+        candidates = {(f, r): bilinear(f, r) for f in FEATURE_SETS for r in RIDGES}
         candidates["landmarks", 0.0] = landmarks
-        if transitions is not None:
-            candidates["successor", 0.0] = successor
+    if transitions is not None:
+        candidates["successor", 0.0] = successor
+    if not candidates:
+        raise ValueError("UVFA needs two training goals, or the observed moves, to predict from")
     scores = {key: loo_error(predict) for key, predict in candidates.items()}
 
     def preference(item):  # most left-out goals reached; then the successor walk, whose reach is
