@@ -8,7 +8,7 @@ evaluation needs: free cells, neighbours, BFS shortest-path distances, cell <-> 
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from functools import cached_property
 from pathlib import Path
 
@@ -34,6 +34,7 @@ class MazeSpec:
     goals: tuple[Cell, ...] = ()
     name: str = "maze"
     scale: float = field(default=1.0)
+    source: str = ""  # the file it was read from ('' for a built-in or a text), for messages
 
     def __post_init__(self) -> None:
         walls = np.asarray(self.walls, dtype=bool)
@@ -99,7 +100,7 @@ class MazeSpec:
             raise MazeError(f"cannot read maze file {str(path)!r}: {exc.strerror}") from None
         except UnicodeDecodeError:
             raise MazeError(f"maze file {str(path)!r} is not text; write it with # . S G") from None
-        return cls.from_text(text, name=path.stem)
+        return replace(cls.from_text(text, name=path.stem), source=str(path))
 
     @classmethod
     def from_maze_map(cls, maze_map: list[list], name: str = "maze") -> MazeSpec:
@@ -140,7 +141,7 @@ class MazeSpec:
 
     def with_goals(self, goals: list[Cell] | tuple[Cell, ...]) -> MazeSpec:
         """The same world with other training goals (validated: free, reachable)."""
-        return MazeSpec(self.walls, self.starts, tuple(tuple(g) for g in goals), self.name)
+        return replace(self, goals=tuple(tuple(g) for g in goals))
 
     # ----------------------------------------------------------------- geometry
     @property
@@ -188,7 +189,7 @@ class MazeSpec:
         if self.walls[r, c]:
             raise MazeError(
                 f"{what} ({r}, {c}) is inside a wall of maze {self.name!r}; "
-                f"pick a free cell (see `ihrl mazes {self.name}`)"
+                f"pick a free cell (see `ihrl mazes {self.source or self.name}`)"
             )
         return (r, c)
 

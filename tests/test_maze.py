@@ -92,6 +92,17 @@ def test_bad_cells():
         load_maze("no_such_layout")
 
 
+def test_a_maze_file_s_errors_point_to_the_file_and_its_goals_keep_it(tmp_path):
+    """A cell error names the command that shows the maze: the file for a file (its stem is
+    no built-in name), and a spec with other goals keeps where it came from."""
+    path = tmp_path / "mine.txt"
+    path.write_text(TINY)
+    spec = load_maze(str(path)).with_goals([])
+    assert spec.source == str(path) and spec.name == "mine"
+    with pytest.raises(MazeError, match=f"see `ihrl mazes {path}`"):
+        spec.check_cell((2, 2), "goal")
+
+
 @st.composite
 def random_mazes(draw):
     h = draw(st.integers(2, 8))
