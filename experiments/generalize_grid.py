@@ -99,16 +99,18 @@ def fit_training_uvfa(training: GridTraining, unseen: np.ndarray):
 
 # --------------------------------------------------------------------- methods
 def method_agent(
-    method, training, unseen, predicted, master_init: float = 0.0
+    method, training, unseen, predicted, master_init: float = 0.0, worker_lr: float = 0.0
 ) -> tuple[TabularHierarchy, TabularParams]:
     """The starting point of ``method``: one independent learner copy per unseen goal. The
-    hierarchy's master starts every code of an unseen goal's first choice at ``master_init``
-    (see :class:`GeneralizeConfig`)."""
+    hierarchy's master starts every code of an unseen goal's first choice at ``master_init``;
+    every method's worker learns at step size ``worker_lr`` (0: the training's; see
+    :class:`GeneralizeConfig`)."""
     n_copies, spec, config = len(unseen), training.spec, training.config
     params = TabularParams(
         **{f.name: getattr(config, f.name) for f in dataclasses.fields(TabularParams)}
     )
     params.beta = 0.0
+    params.worker_lr = worker_lr or params.worker_lr
     if method in ("scratch", "scratch_zero"):
         # a flat Q-learner: one code, no planner; `scratch` starts like the hierarchy's
         # worker (optimistic, the strongest fair baseline), `scratch_zero` from Q = 0
@@ -156,7 +158,9 @@ def adapt(
     the budget, a greedy evaluation after each (from the maze's first start)."""
     spec, config = training.spec, training.config
     limit = config.time_limit(spec)
-    agent, params = method_agent(method, training, unseen, predicted, gen.adapt_master_init)
+    agent, params = method_agent(
+        method, training, unseen, predicted, gen.adapt_master_init, gen.adapt_lr
+    )
     copies = np.arange(len(unseen))
     env = BatchedGridMaze(spec, len(unseen), limit, seed=config.seed)
     rng = np.random.default_rng(config.seed)
@@ -265,6 +269,7 @@ def run_protocol(training: GridTraining, gen: GeneralizeConfig, out: Path, figur
         "maze": training.spec.name,
         "train_goals": [list(g) for g in training.spec.goals],
         "n_unseen_goals": len(unseen),
+        "protocol": dataclasses.asdict(gen),
         "uvfa": uvfa_report,
         "methods": {},
         "per_goal": [],

@@ -275,6 +275,13 @@ class GeneralizeConfig:
     adapt_eps: float = param(
         0.05, "worker exploration while adapting, every method alike", low=0.0, high=1.0
     )
+    adapt_lr: float = param(
+        0.0,
+        "worker Q-learning step size while adapting, every method alike (the adaptation's "
+        "rewards are deterministic: 1 takes each backup in full); 0: the training's worker_lr",
+        low=0.0,
+        high=1.0,
+    )
     adapt_master_init: float = param(
         0.0,
         "the hierarchy's initial master value of every code for an unseen goal (ihrl, "

@@ -113,8 +113,26 @@ def test_scratch_starts_like_the_hierarchys_worker_and_scratch_zero_from_zero():
     unseen = unseen_goal_ids(training)
     fair, params = method_agent("scratch", training, unseen, None)
     assert (fair.worker_q == 1.0).all() and params.codes == 1
-    zero, _ = method_agent("scratch_zero", training, unseen, None)
-    assert (zero.worker_q == 0.0).all()
+    zero, params = method_agent("scratch_zero", training, unseen, None)
+    assert (zero.worker_q == 0.0).all() and params.worker_lr == training.config.worker_lr
+
+
+def test_every_method_adapts_at_the_adaptation_step_size():
+    """``--adapt-lr 1``: one move into the goal from Q = 0 takes the whole reward (the
+    training's 0.5 takes half), for the flat learner and the hierarchy alike."""
+    from experiments.generalize_grid import method_agent, unseen_goal_ids
+    from experiments.settings import GridConfig
+    from experiments.train_grid import GridTraining
+
+    training = GridTraining(GridConfig(maze="open", codes=2, steps=10, worker_lr=0.5))
+    unseen = unseen_goal_ids(training)[:1]
+    z = np.zeros(1, dtype=np.int64)
+    for method in ("scratch_zero", "ihrl"):
+        agent, params = method_agent(method, training, unseen, None, worker_lr=1.0)
+        agent.worker_q[:] = 0.0
+        move = (z, z + 3, z, z + 1, np.ones(1), unseen, np.ones(1))  # into the goal, reward 1
+        agent.worker_update(*move, gamma=params.gamma, lr=params.worker_lr)
+        assert agent.worker_q[0, 3, 0, 1] == 1.0
 
 
 def test_the_adapting_master_keeps_the_first_code_that_reaches_an_unseen_goal():

@@ -3,7 +3,8 @@
 # shared corridors, 4 training goals, 5 seeds, methods ihrl, ihrl_uvfa and scratch: the 21x21
 # labyrinth and the 25x25 depth-first maze (docs/results/mazes/), and plain ihrl with the
 # adapting master's previous optimistic start; for contrast, an open 19x19 cave of pillars
-# (cave19.txt, goals drawn at random as a new user might); written to
+# (cave19.txt, goals drawn at random as a new user might); ihrl and scratch adapting at step
+# size 1 on all three; written to
 # docs/results/generalize_long_mazes.json. Run from the repository root with the venv active:
 #   bash docs/results/generalize_long_mazes.sh            # every study
 #   bash docs/results/generalize_long_mazes.sh NAME...    # only these; the file keeps the others
@@ -27,6 +28,11 @@ study cave19_4goals docs/results/mazes/cave19.txt "--methods ihrl ihrl_uvfa scra
 opt="--methods ihrl --adapt-master-init 1"
 study labyrinth_4goals_adapt_optimistic "${lab[@]}" "$opt" 5,17 13,19 1,14 17,3
 study dfs25_4goals_adapt_optimistic "${dfs[@]}" "$opt" 6,9 21,20 19,23 5,6
+# every method's worker adapting at step size 1 (--adapt-lr 1) instead of the training's 0.5
+lr1="--methods ihrl scratch --adapt-lr 1"
+study labyrinth_4goals_adapt_lr1 "${lab[@]}" "$lr1" 5,17 13,19 1,14 17,3
+study dfs25_4goals_adapt_lr1 "${dfs[@]}" "$lr1" 6,9 21,20 19,23 5,6
+study cave19_4goals_adapt_lr1 docs/results/mazes/cave19.txt "$lr1" 13,14 9,7 17,2 8,13
 flock /tmp/ihrl-generalize-long.lock python - "$out" <<'PY'  # parallel invocations merge in turn
 import json, sys
 from pathlib import Path
