@@ -21,21 +21,7 @@ study() {  # name, then the other arguments; two seeds at a time
 }
 study nine_rooms
 study nine_rooms_adapt_lr1 --methods ihrl scratch --adapt-lr 1
-flock /tmp/ihrl-generalize-nine.lock python - "$out" <<'PY'  # parallel invocations merge in turn
-import json, sys
-from pathlib import Path
-from experiments.rundir import write_json
-from experiments.stats import aggregate
-keys = ("zero_shot_win_rate", "median_episodes_to_solve", "solved_within_budget", "final_win_rate")
-results = Path("docs/results/generalize_nine_rooms.json")
-out = json.loads(results.read_text()) if results.exists() else {}
-for study in sorted(Path(sys.argv[1]).iterdir()):
-    runs = [json.loads((d / "generalization.json").read_text()) for d in sorted(study.iterdir())]
-    out[study.name] = {
-        "n_unseen_goals": runs[0]["n_unseen_goals"],
-        **{m: {k: aggregate([r["methods"][m][k] for r in runs]) for k in keys}
-           for m in runs[0]["methods"]},
-    }
-write_json(results, dict(sorted(out.items())))
-PY
+# parallel invocations merge in turn
+flock /tmp/ihrl-generalize-nine.lock \
+  python docs/results/merge_generalization.py "$out" docs/results/generalize_nine_rooms.json
 rm -rf "$out"
