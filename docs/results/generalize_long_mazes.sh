@@ -33,21 +33,7 @@ lr1="--methods ihrl scratch --adapt-lr 1"
 study labyrinth_4goals_adapt_lr1 "${lab[@]}" "$lr1" 5,17 13,19 1,14 17,3
 study dfs25_4goals_adapt_lr1 "${dfs[@]}" "$lr1" 6,9 21,20 19,23 5,6
 study cave19_4goals_adapt_lr1 docs/results/mazes/cave19.txt "$lr1" 13,14 9,7 17,2 8,13
-flock /tmp/ihrl-generalize-long.lock python - "$out" <<'PY'  # parallel invocations merge in turn
-import json, sys
-from pathlib import Path
-from experiments.rundir import write_json
-from experiments.stats import aggregate
-keys = ("zero_shot_win_rate", "median_episodes_to_solve", "solved_within_budget", "final_win_rate")
-results = Path("docs/results/generalize_long_mazes.json")
-out = json.loads(results.read_text()) if results.exists() else {}
-for study in sorted(Path(sys.argv[1]).iterdir()):
-    runs = [json.loads((d / "generalization.json").read_text()) for d in sorted(study.iterdir())]
-    out[study.name] = {
-        "n_unseen_goals": runs[0]["n_unseen_goals"],
-        **{m: {k: aggregate([r["methods"][m][k] for r in runs]) for k in keys}
-           for m in runs[0]["methods"]},
-    }
-write_json(results, dict(sorted(out.items())))
-PY
+# parallel invocations merge in turn
+flock /tmp/ihrl-generalize-long.lock \
+  python docs/results/merge_generalization.py "$out" docs/results/generalize_long_mazes.json
 rm -rf "$out"
