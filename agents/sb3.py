@@ -142,27 +142,37 @@ class CodeConditionedEnv(gym.Wrapper):
         return rows
 
     def snippets(self, start: int, stop: int) -> np.ndarray:
-        """(stop - start, L, D) snippets of steps start .. stop - 1 of the running episode."""
-        window = self.hierarchy.params.window
-        steps = np.lib.stride_tricks.sliding_window_view(self._tokens, window, axis=0)
-        return steps[start:stop].transpose(0, 2, 1).copy()
+        """(stop - start, L, D) snippets of steps start .. stop - 1 of the running episode:
+        step t's is rows t .. t + L - 1, read through strides (a third of the time
+        ``sliding_window_view`` takes, which checks its arguments at every call)."""
+        rows = self._tokens[start:]
+        shape = (stop - start, self.hierarchy.params.window, rows.shape[1])
+        strides = (rows.strides[0], *rows.strides)
+        return np.lib.stride_tricks.as_strided(rows, shape, strides, writeable=False).copy()
 
-    def _close_segment(self, obs: dict, terminal: bool) -> np.ndarray:
-        """Queue the running segment for the master; returns its input at ``obs``."""
+    def _close_segment(
+        self, obs: dict, terminal: bool, episode_snippets: np.ndarray | None = None
+    ) -> np.ndarray:
+        """Queue the running segment for the master; returns its input at ``obs``.
+        ``episode_snippets``: the whole episode's, where already built (at its end)."""
         seg, h = self._seg, self.hierarchy
         x = master_input(obs, seg.code, h.params.codes)
         if self.explore:
-            ret = seg.ret + h.params.beta * self._segment_bonus(seg)
+            ret = seg.ret + h.params.beta * self._segment_bonus(seg, episode_snippets)
             h.segments.append((seg.start, seg.code, ret, seg.steps, x, float(terminal)))
         return x
 
-    def _segment_bonus(self, seg: Segment) -> float:
+    def _segment_bonus(self, seg: Segment, episode_snippets: np.ndarray | None) -> float:
         """The segment's discounted posterior reward under the posterior of now: the master
         maximises the worker's whole objective, so it prefers codes whose behaviour the
         posterior recognises where they are used (which binds one code to one goal)."""
         if self.hierarchy.params.beta == 0.0:
             return 0.0
-        snippets = self.snippets(self._t - seg.steps, self._t)
+        start = self._t - seg.steps
+        if episode_snippets is None:
+            snippets = self.snippets(start, self._t)
+        else:
+            snippets = episode_snippets[start:]
         bonus = self.hierarchy.intrinsic_reward(snippets, np.full(seg.steps, seg.code))
         return float(np.sum(self.hierarchy.params.master_gamma ** np.arange(seg.steps) * bonus))
 
@@ -207,10 +217,11 @@ class CodeConditionedEnv(gym.Wrapper):
             ep.rewards.append([env_reward, 0.0, p.lam * planner])  # posterior: at sampling
         self._obs, self._t, self._prev_code = obs, self._t + 1, code
         if terminated or truncated:
-            # fixed mode: a truncated episode is over for the master too (see agents.tabular)
-            self._close_segment(obs, terminated or (truncated and p.code_mode == "fixed"))
-            ep.success, ep.length = bool(info.get("is_success", terminated)), self._t
             ep.snippets = self.snippets(0, self._t)
+            # fixed mode: a truncated episode is over for the master too (see agents.tabular)
+            ending = terminated or (truncated and p.code_mode == "fixed")
+            self._close_segment(obs, ending, ep.snippets)
+            ep.success, ep.length = bool(info.get("is_success", terminated)), self._t
             self.finished.append(ep)
         elif p.code_mode == "reselect" and self._t % p.reselect_every == 0:
             x = self._close_segment(obs, False)
@@ -319,7 +330,7 @@ class IntrinsicReplayBuffer(DictReplayBuffer):
         env step: one write per array, the planner term derived only when sampled."""
         pos = self.pos
         for e, info in enumerate(infos):
-            if self.ep_length[pos, e]:  # overwriting an old episode: retire all of it
+            if self.full and self.ep_length[pos, e]:  # overwriting an old episode: retire it
                 end = self.ep_start[pos, e] + self.ep_length[pos, e]
                 self.ep_length[np.arange(pos, end) % self.buffer_size, e] = 0
             self.snippets[pos, e] = info["snippet"]
@@ -328,7 +339,9 @@ class IntrinsicReplayBuffer(DictReplayBuffer):
         self.worker_rewards[pos] = reward
         self.ep_start[pos] = self._current_ep_start
         super().add(obs, next_obs, action, pos * self.n_envs + self._env_ids, done, infos)
-        self.next_observations["code"][pos] = self.observations["code"][pos]
+        if self.hierarchy is None or self.hierarchy.params.code_mode == "reselect":
+            # a re-selection put the next code in next_obs (fixed mode: it is the acting one)
+            self.next_observations["code"][pos] = self.observations["code"][pos]
         for e in range(self.n_envs):
             if done[e]:
                 self._end_episode(e)

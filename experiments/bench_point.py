@@ -44,11 +44,14 @@ def bench_env(env, steps: int, seed: int) -> float:
     return steps / (time.perf_counter() - start)
 
 
-def env_side(maze: str, method: str, seed: int, capacity: int) -> Callable[[int], float]:
+def env_side(
+    maze: str, method: str, seed: int, capacity: int
+) -> tuple[Callable[[int], float], NeuralTraining]:
     """A training run's own env side (its vec env, wrappers and replay buffer, built by
     :class:`NeuralTraining`), stepped with random actions and stored through SB3's own
     ``_store_transition``, as SB3's collection loop does. Returns a function that runs ``n``
-    more steps and gives their rate, so one env side can be measured again and again."""
+    more steps and gives their rate, so one env side can be measured again and again, and
+    the training it belongs to."""
     config = NeuralConfig(world="point-maze", maze=maze, method=method, seed=seed, steps=capacity)
     config.eval_every = capacity
     training = NeuralTraining(config)
@@ -64,7 +67,7 @@ def env_side(maze: str, method: str, seed: int, capacity: int) -> Callable[[int]
             model._store_transition(model.replay_buffer, a, new_obs, rewards, dones, infos)
         return n / (time.perf_counter() - start)
 
-    return turn
+    return turn, training
 
 
 def bench_sac_updates(net_arch: list[int], batch_size: int, updates: int, seed: int) -> float:
@@ -84,35 +87,48 @@ def bench_sac_updates(net_arch: list[int], batch_size: int, updates: int, seed: 
 
 
 def paired_env_sides(maze: str, steps: int, seed: int, pairs: int) -> dict:
-    """Flat and hierarchy env sides, both built once and run in alternation, ``steps`` at a
-    time, ``pairs`` times, after one warm-up turn each (imports, first episodes): the steady
-    state of a long run, where the master's decision window is full. On a shared machine the
-    speed drifts by +-10 % between seconds, so each hierarchy turn is compared with the flat
-    turn just before it and the median of those ratios is reported."""
-    capacity = (pairs + 1) * steps
-    sides = {m: env_side(maze, m, seed, capacity) for m in ("flat_her", "ihrl")}
-    for side in sides.values():
-        side(steps)
-    flat, hierarchy = [], []
-    for _ in range(pairs):
-        flat.append(sides["flat_her"](steps))
-        hierarchy.append(sides["ihrl"](steps))
-    ratios = np.asarray(hierarchy) / np.asarray(flat)
+    """Flat and hierarchy env sides, both built once, warmed up until the master's window of
+    recent decisions is full (the steady state of a long run: the master's choice at a reset
+    weighs all of it), then run in alternation, ``steps`` at a time, ``pairs`` times. On a
+    shared machine the speed drifts by tens of per cent between seconds, so each hierarchy
+    turn is compared with the flat turn beside it (which goes first alternates) and the
+    median of those ratios is reported; short turns keep the two of a pair close in time."""
+    max_warmup = 200 * steps
+    capacity = max_warmup + pairs * steps
+    (flat, _), (hierarchy, training) = (
+        env_side(maze, m, seed, capacity) for m in ("flat_her", "ihrl")
+    )
+    decisions, warmup = training.hierarchy.decisions, 0
+    while len(decisions) < decisions.maxlen and warmup < max_warmup:
+        hierarchy(steps)
+        warmup += steps
+    flat(warmup)
+    rates = {"flat_env_side": [], "hierarchy_env_side": []}
+    for i in range(pairs):
+        if i % 2:
+            f = flat(steps)
+            h = hierarchy(steps)
+        else:
+            h = hierarchy(steps)
+            f = flat(steps)
+        rates["flat_env_side"].append(f)
+        rates["hierarchy_env_side"].append(h)
+    ratios = np.asarray(rates["hierarchy_env_side"]) / np.asarray(rates["flat_env_side"])
     return {
         "steps_per_turn": steps,
-        "flat_env_side": flat,
-        "hierarchy_env_side": hierarchy,
+        "warmup_steps": warmup,
+        **rates,
         "paired_ratios": ratios.tolist(),
         "median_ratio": float(np.median(ratios)),
     }
 
 
-def run(out: Path, maze: str = "u_maze", seed: int = 0, pairs: int = 30) -> dict:
+def run(out: Path, maze: str = "u_maze", seed: int = 0, pairs: int = 200) -> dict:
     """Best of three repeats per world entry (the least disturbed measurement); the two env
-    sides in ``pairs`` alternating turns of 3000 steps (:func:`paired_env_sides`)."""
+    sides in ``pairs`` alternating turns of 300 steps (:func:`paired_env_sides`)."""
     torch.set_num_threads(1)
     steps = 20_000
-    sides = paired_env_sides(maze, 3000, seed, pairs)
+    sides = paired_env_sides(maze, 300, seed, pairs)
     rates = {
         "raw_gymnasium_robotics": max(bench_env(raw_point_maze(maze), steps, seed) for _ in "123"),
         "ihrl_point_maze": max(bench_env(PointMaze(maze), steps, seed) for _ in "123"),
