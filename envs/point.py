@@ -64,8 +64,15 @@ class PointMaze(MultiGoalEnv[Cell]):
         self.spec_maze = spec = load_maze(maze)
         if spec.scale != 1.0:
             raise MazeError("PointMaze needs a maze with cell size 1 (gymnasium-robotics' scale)")
+        maze_map, self._map_offset = spec.to_maze_map(), 0
+        if not (spec.walls[[0, -1]].all() and spec.walls[:, [0, -1]].all()):
+            # the grid's border is a wall; without one the mass would roll off the maze. A
+            # ring of walls moves no cell's position (the map stays centred), only its index
+            width = spec.shape[1] + 2
+            maze_map = [[1] * width, *([1, *row, 1] for row in maze_map), [1] * width]
+            self._map_offset = 1
         self._env = PointMazeEnv(
-            maze_map=spec.to_maze_map(),
+            maze_map=maze_map,
             continuing_task=False,
             reset_target=False,
             render_mode=render_mode,
@@ -111,7 +118,8 @@ class PointMaze(MultiGoalEnv[Cell]):
             start = spec.check_cell(options["start"], "start")
         else:
             start = spec.starts[int(self.np_random.integers(len(spec.starts)))]
-        cells = {"goal_cell": np.array(self.goal), "reset_cell": np.array(start)}
+        offset = self._map_offset
+        cells = {"goal_cell": np.array(self.goal) + offset, "reset_cell": np.array(start) + offset}
         obs, info = self._env.reset(seed=seed, options=cells)
         self._t = 0
         info["is_success"] = info["success"]

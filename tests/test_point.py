@@ -29,6 +29,25 @@ def test_goal_set_at_reset_lands_on_the_cell_centre_and_start_has_no_noise():
     assert sorted(env.heldout_goals) == [(1, 2), (2, 3), (3, 2), (3, 3)]
 
 
+def test_a_maze_open_at_its_border_keeps_the_mass_inside_as_the_grid_does(tmp_path):
+    """A maze file without a wall ring: the grid's border is a wall, so the point mass must
+    not roll off either; cells keep their positions (and the bordered maps stay as they are)."""
+    path = tmp_path / "open_edge.txt"
+    path.write_text(".....\n.S.G.\n.....\n")
+    spec = load_maze(str(path))
+    env = PointMaze(spec)
+    obs, _ = env.reset(seed=0)
+    np.testing.assert_allclose(obs["achieved_goal"], spec.cell_to_xy(spec.starts[0]))
+    np.testing.assert_allclose(obs["desired_goal"], spec.cell_to_xy((1, 3)))
+    half = np.array(spec.shape[::-1]) / 2  # (x, y) half extents of the maze
+    for push in ([1.0, 0.3], [-1.0, -0.3]):
+        for _ in range(300):
+            obs, *_ = env.step(np.array(push, dtype=np.float32))
+        assert np.all(np.abs(obs["achieved_goal"]) < half)
+    check_env(env, skip_render_check=True)
+    assert PointMaze("u_maze")._env.maze.maze_map == load_maze("u_maze").to_maze_map()
+
+
 def test_point_maze_reward_is_batched_and_terminates_on_success():
     env = PointMaze("u_maze")
     ag = np.array([[0.0, 0.0], [1.0, 1.0]])
