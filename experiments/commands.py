@@ -183,9 +183,7 @@ def cmd_reproduce(args: argparse.Namespace) -> None:
     from experiments import reproduce
 
     for maze in args.mazes:
-        load_maze(maze)
-        config_path(f"{maze}_4goals")
-        config_path(f"{maze}_8goals")
+        load_maze(maze)  # an unknown name or a bad file: its own error first
     reproduce.run(
         Path(args.out),
         mazes=tuple(args.mazes),
@@ -290,7 +288,7 @@ def add_generalize_commands(sub: argparse._SubParsersAction) -> None:
     ggrid.add_argument("--config", help="shipped config name or TOML file (when training)")
     ggrid.add_argument("--out", help="output directory (default: runs/generalize-grid)")
     ggrid.add_argument("--no-progress", action="store_true", help="no progress bar")
-    add_config_args(ggrid, GeneralizeConfig)
+    add_config_args(ggrid, GeneralizeConfig, from_file=False)
     add_config_args(ggrid, GridConfig)
     ggrid.set_defaults(func=cmd_generalize_grid)
 
@@ -300,7 +298,7 @@ def add_generalize_commands(sub: argparse._SubParsersAction) -> None:
         )
         gneural.add_argument("--run", metavar="DIR", required=True, help="a finished run")
         gneural.add_argument("--out", help="output directory (default: RUN/generalize)")
-        add_config_args(gneural, AdaptConfig)
+        add_config_args(gneural, AdaptConfig, from_file=False)
         gneural.set_defaults(func=cmd_generalize_neural)
 
 

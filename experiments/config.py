@@ -53,10 +53,14 @@ def literal_choices(kind) -> tuple | None:
     return typing.get_args(kind) if typing.get_origin(kind) is typing.Literal else None
 
 
-def add_config_args(parser: argparse.ArgumentParser, cls, skip: tuple[str, ...] = ()) -> None:
+def add_config_args(
+    parser: argparse.ArgumentParser, cls, skip: tuple[str, ...] = (), from_file: bool = True
+) -> None:
     """One ``--flag`` per dataclass field, described, with its choices and default; absent
-    flags leave no attribute, so only given flags override a config file."""
-    group = parser.add_argument_group(f"{cls.__name__} (override a --config file)")
+    flags leave no attribute, so only given flags override a config file (``from_file``:
+    the command reads ``cls`` from its ``--config``; else the flags are all there is)."""
+    title = f"{cls.__name__} (override a --config file)" if from_file else cls.__name__
+    group = parser.add_argument_group(title)
     hints = typing.get_type_hints(cls)
     for f in dataclasses.fields(cls):
         if f.name in skip:

@@ -133,6 +133,24 @@ def markdown(stats: dict, seeds: int) -> str:
 STUDY_MAZES = ("open", "four_rooms")
 
 
+def check_study_mazes(mazes: tuple[str, ...]) -> None:
+    """The study reads each maze's shipped ``MAZE_4goals`` and ``MAZE_8goals`` configs; any
+    other maze (a file too) is a one-line error that names the command which takes it."""
+    from experiments.config import CONFIG_DIR, ConfigError
+
+    def shipped(maze: str) -> bool:
+        return all((CONFIG_DIR / f"{maze}_{g}goals.toml").is_file() for g in (4, 8))
+
+    for maze in mazes:
+        if not shipped(maze):
+            names = sorted(p.stem[: -len("_4goals")] for p in CONFIG_DIR.glob("*_4goals.toml"))
+            raise ConfigError(
+                f"--mazes {maze!r}: reproduce runs the mazes with shipped 4- and 8-goal configs "
+                f"({', '.join(m for m in names if shipped(m))}); for any other maze run: "
+                f"ihrl generalize grid --maze {maze}"
+            )
+
+
 def run(
     out: Path,
     mazes: tuple[str, ...] = STUDY_MAZES,
@@ -142,6 +160,7 @@ def run(
     results: Path | None = None,
 ):
     """Every maze's 4-goal (with the generalisation study) and 8-goal config, ``seeds`` each."""
+    check_study_mazes(mazes)
     out = prepare_out_dir(Path(out).resolve())  # trials run elsewhere (Ray: another cwd)
     engine = engine or Engine()
     study = new_study(out, engine)

@@ -15,6 +15,7 @@ from experiments.config import ConfigError, from_dict
 
 MANIFEST = "manifest.json"
 KINDS = ("grid", "neural")
+MAZE_COPY = "maze"  # the folder holding a copy of the maze file a run was trained on
 
 
 def package_version() -> str:
@@ -142,6 +143,24 @@ def begin_run(out: Path, config, kind: str, overwrite: bool = False) -> None:
     manifest = {"kind": kind, "format_version": FORMAT_VERSION, "ihrl": package_version()}
     write_json(out / MANIFEST, manifest)
     write_json(out / "config.json", dataclasses.asdict(config))
+    keep_maze_file(out, getattr(config, "maze", ""))
+
+
+def keep_maze_file(out: Path, maze: str) -> None:
+    """A run trained on a maze file keeps a copy of it, which resuming, recording and
+    adapting read: a relative path would otherwise name another file (or none) from
+    another working directory, and the file may be edited or moved after the run."""
+    from envs.maze import builtin_names
+
+    if maze and "\n" not in maze and maze not in builtin_names():
+        atomic_write_bytes(out / MAZE_COPY / Path(maze).name, Path(maze).read_bytes())
+
+
+def kept_maze_file(run_dir: Path) -> Path | None:
+    """The run's copy of its maze file (:func:`keep_maze_file`), if it has one."""
+    folder = Path(run_dir) / MAZE_COPY
+    files = sorted(p for p in folder.iterdir() if p.is_file()) if folder.is_dir() else []
+    return files[0].resolve() if files else None
 
 
 def start_run(make, config, out: Path, kind: str, overwrite: bool = False):
@@ -154,7 +173,10 @@ def start_run(make, config, out: Path, kind: str, overwrite: bool = False):
 def load_run_of(make, cls: type, run_dir: Path, kind: str, overrides: dict | None = None):
     """Rebuild a ``kind`` run from its ``config.json`` (with ``overrides``) and give it its
     newest checkpoint, read as data; a bad checkpoint fails before the build."""
-    config = from_dict(cls, {**read_config(run_dir, kind), **(overrides or {})})
+    values = read_config(run_dir, kind)
+    if (kept := kept_maze_file(run_dir)) is not None:
+        values["maze"] = str(kept)
+    config = from_dict(cls, {**values, **(overrides or {})})
     state, ckpt = checkpoint.load(Path(run_dir), kind)
     training = make(config)
     try:
@@ -172,8 +194,9 @@ def resume_run(run_dir: Path, load_run, steps: int | None = None):
     a new total. Metrics rows logged after the checkpoint are dropped (they are redone)."""
     training = load_run(run_dir, {"steps": steps} if steps else None)
     lock_run(run_dir)
-    if steps:
-        write_json(Path(run_dir) / "config.json", dataclasses.asdict(training.config))
+    if steps:  # the new total, all else as the user gave it (the maze path too)
+        path = Path(run_dir) / "config.json"
+        write_json(path, {**read_json(path), "steps": training.config.steps})
     rewrite_metrics(run_dir, training.history)
     return training
 

@@ -144,6 +144,7 @@ ROWS = [
     (["sweep"], ["no_such_config"], 2, "unknown config"),
     (["sweep"], ["point_arena_4goals", "--methods", "magic"], 2, "invalid choice"),
     (["reproduce"], ["--mazes", "nowhere"], 2, "unknown maze"),
+    (["reproduce"], ["--mazes", "nine_rooms"], 2, "shipped 4- and 8-goal configs"),
     (["mazes"], ["nowhere"], 2, "unknown maze"),
     (["bench"], ["moon"], 2, "invalid choice"),
 ]

@@ -116,3 +116,23 @@ def test_a_crafted_sb3_worker_zip_runs_nothing(arena_run, tmp_path):
             z.writestr(name, content)
     assert main(["record", str(run), "--episodes", "1", "--out", str(tmp_path / "r.rrd")]) == 0
     assert not marker.exists()
+
+
+def test_a_run_on_a_maze_file_keeps_it_and_resumes_from_anywhere(tmp_path, monkeypatch):
+    """A relative maze path names another file, or none, from another working directory,
+    and the file may change after the run: the run keeps a copy, which resuming reads; its
+    config still says what the user gave."""
+    work, layout = tmp_path / "work", "#######\n#S...G#\n#######\n"
+    work.mkdir()
+    (work / "tiny.txt").write_text(layout)
+    monkeypatch.chdir(work)
+    argv = ["train", "grid", "--eval-every", "20", "--n-envs", "4", "--no-progress"]
+    assert main([*argv, "--maze", "tiny.txt", "--steps", "40", "--out", "run"]) == 0
+    run = work / "run"
+    assert (run / "maze" / "tiny.txt").read_text() == layout
+    (work / "tiny.txt").write_text("#####\n#S.G#\n#####\n")  # edited after the run
+    monkeypatch.chdir(tmp_path)
+    assert main(["train", "grid", "--no-progress", "--resume", str(run), "--steps", "80"]) == 0
+    config = json.loads((run / "config.json").read_text())
+    assert (config["maze"], config["steps"]) == ("tiny.txt", 80)
+    assert json.loads((run / "metrics.json").read_text())["env_steps"] == 80 * 4
