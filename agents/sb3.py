@@ -145,8 +145,11 @@ class CodeConditionedEnv(gym.Wrapper):
         """(stop - start, L, D) snippets of steps start .. stop - 1 of the running episode:
         step t's is rows t .. t + L - 1, read through strides (a third of the time
         ``sliding_window_view`` takes, which checks its arguments at every call)."""
+        window = self.hierarchy.params.window
+        if not 0 <= start <= stop <= len(self._tokens) - window + 1:  # strides do not check
+            raise IndexError(f"snippets {start}..{stop} outside the episode's {self._t} steps")
         rows = self._tokens[start:]
-        shape = (stop - start, self.hierarchy.params.window, rows.shape[1])
+        shape = (stop - start, window, rows.shape[1])
         strides = (rows.strides[0], *rows.strides)
         return np.lib.stride_tricks.as_strided(rows, shape, strides, writeable=False).copy()
 
