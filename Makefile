@@ -3,6 +3,8 @@ VENV   := .venv
 PY     := $(VENV)/bin/python
 STAMP  := $(VENV)/.installed-stamp
 OUT    ?= runs/reproduce
+# pytest workers (pytest-xdist): one per core; `make test TEST_WORKERS=0` runs in one process
+TEST_WORKERS ?= auto
 
 .PHONY: run test lint bench render-deps clean
 
@@ -16,7 +18,7 @@ run: $(STAMP)
 	$(VENV)/bin/ihrl reproduce --out $(OUT)
 
 test: $(STAMP) lint
-	$(PY) -m pytest -q
+	$(PY) -m pytest -q -n $(TEST_WORKERS) --dist worksteal
 
 lint: $(STAMP)
 	$(VENV)/bin/ruff check .

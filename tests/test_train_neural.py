@@ -71,6 +71,7 @@ def tiny_config(**overrides) -> train_neural.NeuralConfig:
         "net_arch": [32, 32],
         "batch_size": 64,
         "max_episode_steps": 60,
+        "eval_episodes": 3,  # start noise stays on; 10 (the default) doubles a tiny run
     }
     return from_dict(train_neural.NeuralConfig, {**values, **overrides})
 
