@@ -217,7 +217,11 @@ class HierarchyRunner:
         posterior_trainer: PosteriorTrainer | None = None,
         record: bool = False,
         starts: np.ndarray | None = None,
+        count_bonus: float = 0.0,
+        backward_sweep: bool = False,
     ) -> None:
+        """``count_bonus`` and ``backward_sweep``: the adaptation's exploration and sweep
+        (see :class:`experiments.settings.GeneralizeConfig`); off in training."""
         self.agent, self.env, self.params, self.rng = agent, env, params, rng
         self.posterior, self.posterior_trainer = posterior, posterior_trainer
         self.goal_pool = np.asarray(goal_pool, dtype=np.int64)
@@ -233,6 +237,9 @@ class HierarchyRunner:
         # each copy's only goal (the generalisation protocol), or None
         self._only_goal = np.concatenate(pools) if all(len(g) == 1 for g in pools) else None
         self._segments: list[tuple[np.ndarray, ...]] = []
+        self.count_bonus = count_bonus
+        self.tries = np.zeros(agent.worker_q.shape, dtype=np.int64) if count_bonus else None
+        self._moves: list[tuple[np.ndarray, ...]] | None = [] if backward_sweep else None
         self._vector_steps = 0
         self.episodes: list[Episode] = []
         self.reset_all()
@@ -295,9 +302,13 @@ class HierarchyRunner:
         live = np.ones(env.n, dtype=bool) if active is None else active
         previous = self.codes.copy()
         self._choose_codes(states, first, live, eps_master, learn_master)
-        actions = epsilon_greedy(
-            self.agent.worker_q[self.copy, states, self.codes], eps_worker, self.rng
-        )
+        values = self.agent.worker_q[self.copy, states, self.codes]
+        if self.tries is not None:  # optimism for what this adaptation has not tried yet
+            tried = (self.copy, states, self.codes)
+            values = values + self.count_bonus / np.sqrt(1.0 + self.tries[tried])
+        actions = epsilon_greedy(values, eps_worker, self.rng)
+        if self.tries is not None:
+            np.add.at(self.tries, (*tried, actions), 1)
         nxt, r_env, terminated, truncated = env.step(actions)
         self.agent.seen_next[states, actions] = nxt
         run.push_window(states, actions)
@@ -307,6 +318,8 @@ class HierarchyRunner:
             moved = (self.copy, states, self.codes, actions, terms.total, nxt, terminated)
             lr = self.params.worker_lr if worker_lr is None else worker_lr
             self.agent.worker_update(*(v[i] for v in moved), self.params.gamma, lr)
+            if self._moves is not None:
+                self._moves.append((*(v[i] for v in moved), lr))
         self.seg.add(terms.master, self.params.gamma)
         run.add(states, actions, self.codes, terms)
         done = terminated | truncated
@@ -398,6 +411,13 @@ class HierarchyRunner:
         fields = (self.copy, seg.start, self.env.goals, seg.held, seg.code, seg.ret, seg.steps)
         fields += (end_states,)
         self._segments.append((*(f[idx] for f in fields), terminal[idx].astype(np.float64)))
+
+    def sweep_backward(self) -> None:
+        """Apply the worker transitions since the last sweep once more, latest first: a
+        reward found at an episode's end reaches its first state in one sweep."""
+        for *move, lr in reversed(self._moves):
+            self.agent.worker_update(*move, self.params.gamma, lr)
+        self._moves.clear()
 
     def update_master(self) -> None:
         """SMDP Q-learning on the segments collected since the last update, in order."""

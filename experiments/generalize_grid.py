@@ -164,7 +164,17 @@ def adapt(
     copies = np.arange(len(unseen))
     env = BatchedGridMaze(spec, len(unseen), limit, seed=config.seed)
     rng = np.random.default_rng(config.seed)
-    runner = HierarchyRunner(agent, env, params, None, rng, goal_pool=unseen, copy_of_env=copies)
+    runner = HierarchyRunner(
+        agent,
+        env,
+        params,
+        None,
+        rng,
+        goal_pool=unseen,
+        copy_of_env=copies,
+        count_bonus=gen.adapt_count_bonus,
+        backward_sweep=gen.adapt_backward_sweep,
+    )
     start = spec.index(spec.starts[0])
     optimal = spec.distances[start, unseen]
 
@@ -186,6 +196,8 @@ def adapt(
                     0.0, gen.adapt_eps, learn_worker=method != "mlsh_warmup", active=active
                 )
                 active &= ~done
+            if gen.adapt_backward_sweep:
+                runner.sweep_backward()
             runner.update_master()
             (success[episode],), (lengths,) = evaluate(config.seed + episode)
         ok = success[episode]

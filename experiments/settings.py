@@ -290,6 +290,20 @@ class GeneralizeConfig:
         low=-100.0,
         high=100.0,
     )
+    adapt_backward_sweep: bool = param(
+        False,
+        "after each adaptation episode, apply its worker transitions once more in reverse "
+        "order, every method alike: one-step Q-learning moves a goal's reward one step back "
+        "per episode, the sweep carries it to the start in one",
+    )
+    adapt_count_bonus: float = param(
+        0.0,
+        "count-based exploration while adapting, every method alike: the worker acts on its "
+        "values plus k / sqrt(1 + n), n the times this adaptation took the action there (not "
+        "learned, not in evaluations); 0: off",
+        low=0.0,
+        high=100.0,
+    )
     methods: list[GridMethod] = param(list(GRID_METHODS), "methods to compare")
     zero_shot_draws: int = param(
         20, "greedy evaluations before adapting, over which zero-shot success is averaged", low=1

@@ -240,3 +240,69 @@ def test_one_goal_per_copy_batch_gives_the_assignment_loops_codes_and_random_str
         codes = runner._equipartition(idx, states, np.full(4, 4), 0.0)
         picked.append((codes.tolist(), runner.rng.random()))
     assert picked[0] == picked[1]
+
+
+CORRIDOR = "#######\n#S...G#\n#######"
+
+
+def corridor_episode(backward_sweep: bool, count_bonus: float = 0.0):
+    """One episode from Q = 0 at step size 1 along a 5-cell corridor (a random walk: every
+    value ties), ended at the goal; the runner and its agent."""
+    spec = MazeSpec.from_text(CORRIDOR)
+    agent = TabularHierarchy(spec.n_states, spec.n_states, 4, 1)
+    env = BatchedGridMaze(spec, 1, max_episode_steps=10_000)
+    params = TabularParams(codes=1, beta=0.0, gamma=0.9, worker_lr=1.0)
+    goal = [spec.index(spec.goals[0])]
+    runner = HierarchyRunner(
+        agent,
+        env,
+        params,
+        None,
+        np.random.default_rng(0),
+        goal,
+        count_bonus=count_bonus,
+        backward_sweep=backward_sweep,
+    )
+    while not runner.step(0.0, 0.0)[0]:
+        pass
+    if backward_sweep:
+        runner.sweep_backward()
+    return spec, agent, runner
+
+
+def test_the_backward_sweep_carries_the_goal_reward_to_the_start_in_one_episode():
+    """Online one-step Q-learning values only the last move (the walk met the reward once,
+    at its end); the sweep, latest move first at step size 1, gives the start exactly
+    gamma^(d - 1), d = 4 moves to the goal, and a greedy walk that takes them."""
+    spec, online, _ = corridor_episode(backward_sweep=False)
+    start = spec.index(spec.starts[0])
+    assert online.worker_q[0, start, 0].max() == 0.0
+    spec, swept, runner = corridor_episode(backward_sweep=True)
+    assert swept.worker_q[0, start, 0].max() == pytest.approx(0.9**3)
+    assert runner._moves == []  # each transition is swept once
+    state = start
+    for _ in range(4):
+        state = spec.transitions[state, swept.worker_q[0, state, 0].argmax()]
+    assert state == spec.index(spec.goals[0])
+
+
+def test_the_count_bonus_prefers_what_the_adaptation_has_not_tried_and_only_when_acting():
+    """k / sqrt(1 + n) on top of the values: of two moves 0.01 apart, the better is taken
+    first and the other next time (0.3 / sqrt(2) < 0.3 - 0.01); the counts are the moves
+    taken; the values learn nothing of the bonus."""
+    spec = MazeSpec.from_text(OPEN)
+    start = spec.index(spec.starts[0])
+    agent = TabularHierarchy(spec.n_states, spec.n_states, 4, 1, 0.0, 0.0)
+    agent.worker_q[0, start, 0] = [0.0, 0.5, 0.49, 0.0]
+    env = BatchedGridMaze(spec, 1, max_episode_steps=1)
+    params = TabularParams(codes=1, beta=0.0, gamma=0.9, worker_lr=0.5)
+    goal = [spec.index(spec.goals[0])]
+    rng = np.random.default_rng(0)
+    runner = HierarchyRunner(agent, env, params, None, rng, goal, count_bonus=0.3)
+    runner.step(0.0, 0.0, learn_worker=False)  # one-step episodes from the start
+    assert runner.tries[0, start, 0].tolist() == [0, 1, 0, 0]
+    runner.step(0.0, 0.0, learn_worker=False)
+    assert runner.tries[0, start, 0].tolist() == [0, 1, 1, 0]
+    assert agent.worker_q[0, start, 0].tolist() == [0.0, 0.5, 0.49, 0.0]
+    plain = HierarchyRunner(agent, env, params, None, np.random.default_rng(0), goal)
+    assert plain.tries is None  # training and evaluations act on the values alone

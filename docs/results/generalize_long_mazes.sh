@@ -33,6 +33,11 @@ lr1="--methods ihrl scratch --adapt-lr 1"
 study labyrinth_4goals_adapt_lr1 "${lab[@]}" "$lr1" 5,17 13,19 1,14 17,3
 study dfs25_4goals_adapt_lr1 "${dfs[@]}" "$lr1" 6,9 21,20 19,23 5,6
 study cave19_4goals_adapt_lr1 docs/results/mazes/cave19.txt "$lr1" 13,14 9,7 17,2 8,13
+# every method's worker with the backward sweep and the count bonus 0.3 (opt-in, this round)
+sb="--methods ihrl scratch --adapt-backward-sweep --adapt-count-bonus 0.3"
+study labyrinth_4goals_sweep_bonus "${lab[@]}" "$sb" 5,17 13,19 1,14 17,3
+study dfs25_4goals_sweep_bonus "${dfs[@]}" "$sb" 6,9 21,20 19,23 5,6
+study cave19_4goals_sweep_bonus docs/results/mazes/cave19.txt "$sb" 13,14 9,7 17,2 8,13
 # parallel invocations merge in turn
 flock /tmp/ihrl-generalize-long.lock \
   python docs/results/merge_generalization.py "$out" docs/results/generalize_long_mazes.json

@@ -3,7 +3,8 @@
 # (docs/results/mazes/: winding corridors 15x15, two rooms 11x13, a 25x25 depth-first maze with
 # a twentieth of its walls knocked through, a 25x25 maze of sixteen rooms with random doors and
 # a 17x17 coiled corridor, one 126-move path; a 25x25 cellular-automaton cave and an 11x35 row of
-# six rooms with one-cell doors, goals drawn at random),
+# six rooms with one-cell doors, goals drawn at random; a 21x21 comb of ten dead-end teeth off
+# one corridor and 23x23 concentric rings with one gap each, added after the others),
 # as a new user would give them: `ihrl generalize grid --maze FILE --train-goals ... --codes N`,
 # 4 and 8 training goals, 5 seeds, method ihrl_uvfa; written to docs/results/uvfa_mazes.json.
 # Run from the repository root with the venv active:
@@ -34,6 +35,10 @@ study cave25_4goals docs/results/mazes/cave25.txt 18,22 13,4 22,14 12,4
 study cave25_8goals docs/results/mazes/cave25.txt 22,11 12,2 3,1 22,14 20,7 6,6 18,19 12,19
 study long11x35_4goals docs/results/mazes/long11x35.txt 7,28 5,21 9,20 5,8
 study long11x35_8goals docs/results/mazes/long11x35.txt 9,16 5,5 1,10 9,19 8,15 2,8 7,25 5,17
+study comb21_4goals docs/results/mazes/comb21.txt 18,3 18,13 18,19 10,9
+study comb21_8goals docs/results/mazes/comb21.txt 18,3 18,13 18,19 10,9 12,5 6,17 15,11 1,19
+study rings23_4goals docs/results/mazes/rings23.txt 11,11 21,21 7,7 3,19
+study rings23_8goals docs/results/mazes/rings23.txt 11,11 21,21 7,7 3,19 19,3 15,15 1,12 9,5
 flock /tmp/ihrl-uvfa-mazes.lock python - "$out" <<'PY'  # parallel invocations merge in turn
 import json, sys
 from pathlib import Path
