@@ -4,7 +4,7 @@
 # labyrinth and the 25x25 depth-first maze (docs/results/mazes/), and plain ihrl with the
 # adapting master's previous optimistic start; for contrast, an open 19x19 cave of pillars
 # (cave19.txt, goals drawn at random as a new user might); ihrl and scratch adapting at step
-# size 1 on all three; written to
+# size 1 on all three, and with the backward sweep and count bonus (opt-in); written to
 # docs/results/generalize_long_mazes.json. Run from the repository root with the venv active:
 #   bash docs/results/generalize_long_mazes.sh            # every study
 #   bash docs/results/generalize_long_mazes.sh NAME...    # only these; the file keeps the others
