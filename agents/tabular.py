@@ -414,7 +414,10 @@ class HierarchyRunner:
 
     def sweep_backward(self) -> None:
         """Apply the worker transitions since the last sweep once more, latest first: a
-        reward found at an episode's end reaches its first state in one sweep."""
+        reward found at an episode's end reaches its first state in one sweep (nothing
+        without ``backward_sweep``)."""
+        if self._moves is None:
+            return
         for *move, lr in reversed(self._moves):
             self.agent.worker_update(*move, self.params.gamma, lr)
         self._moves.clear()

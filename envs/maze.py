@@ -289,6 +289,14 @@ def builtin_names() -> list[str]:
     return sorted(p.stem for p in BUILTIN_DIR.glob("*.txt"))
 
 
+def user_maze_file(maze: str) -> Path | None:
+    """The maze file ``maze`` names, where it names one that is no built-in layout (as
+    :func:`load_maze` reads it): None for a built-in name, a maze text or no file."""
+    if "\n" in maze or (BUILTIN_DIR / f"{maze}.txt").is_file() or not Path(maze).is_file():
+        return None
+    return Path(maze)
+
+
 def load_maze(maze: str | Path | MazeSpec | list) -> MazeSpec:
     """A built-in name, a maze file path, a maze text, a ``maze_map`` list or a spec."""
     if isinstance(maze, MazeSpec):
@@ -300,8 +308,8 @@ def load_maze(maze: str | Path | MazeSpec | list) -> MazeSpec:
         return MazeSpec.from_text(text)
     if (BUILTIN_DIR / f"{text}.txt").is_file():
         return MazeSpec.from_file(BUILTIN_DIR / f"{text}.txt")
-    if Path(text).is_file():
-        return MazeSpec.from_file(text)
+    if (path := user_maze_file(text)) is not None:
+        return MazeSpec.from_file(path)
     raise MazeError(
         f"unknown maze {text!r}: not a built-in layout ({', '.join(builtin_names())}) "
         "nor an existing file"

@@ -103,16 +103,11 @@ def paired_env_sides(maze: str, steps: int, seed: int, pairs: int) -> dict:
         hierarchy(steps)
         warmup += steps
     flat(warmup)
-    rates = {"flat_env_side": [], "hierarchy_env_side": []}
+    turns = {"flat_env_side": flat, "hierarchy_env_side": hierarchy}
+    rates = {name: [] for name in turns}
     for i in range(pairs):
-        if i % 2:
-            f = flat(steps)
-            h = hierarchy(steps)
-        else:
-            h = hierarchy(steps)
-            f = flat(steps)
-        rates["flat_env_side"].append(f)
-        rates["hierarchy_env_side"].append(h)
+        for name in list(turns) if i % 2 else reversed(turns):  # who goes first alternates
+            rates[name].append(turns[name](steps))
     ratios = np.asarray(rates["hierarchy_env_side"]) / np.asarray(rates["flat_env_side"])
     return {
         "steps_per_turn": steps,

@@ -196,8 +196,7 @@ def adapt(
                     0.0, gen.adapt_eps, learn_worker=method != "mlsh_warmup", active=active
                 )
                 active &= ~done
-            if gen.adapt_backward_sweep:
-                runner.sweep_backward()
+            runner.sweep_backward()
             runner.update_master()
             (success[episode],), (lengths,) = evaluate(config.seed + episode)
         ok = success[episode]

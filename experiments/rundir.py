@@ -150,10 +150,10 @@ def keep_maze_file(out: Path, maze: str) -> None:
     """A run trained on a maze file keeps a copy of it, which resuming, recording and
     adapting read: a relative path would otherwise name another file (or none) from
     another working directory, and the file may be edited or moved after the run."""
-    from envs.maze import builtin_names
+    from envs.maze import user_maze_file
 
-    if maze and "\n" not in maze and maze not in builtin_names():
-        atomic_write_bytes(out / MAZE_COPY / Path(maze).name, Path(maze).read_bytes())
+    if maze and (path := user_maze_file(maze)) is not None:
+        atomic_write_bytes(out / MAZE_COPY / path.name, path.read_bytes())
 
 
 def kept_maze_file(run_dir: Path) -> Path | None:
