@@ -307,8 +307,8 @@ class HierarchyRunner:
             tried = (self.copy, states, self.codes)
             values = values + self.count_bonus / np.sqrt(1.0 + self.tries[tried])
         actions = epsilon_greedy(values, eps_worker, self.rng)
-        if self.tries is not None:
-            np.add.at(self.tries, (*tried, actions), 1)
+        if self.tries is not None:  # the moves of envs that are done this round do not count
+            np.add.at(self.tries, tuple(v[live] for v in (*tried, actions)), 1)
         nxt, r_env, terminated, truncated = env.step(actions)
         self.agent.seen_next[states, actions] = nxt
         run.push_window(states, actions)

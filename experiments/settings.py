@@ -291,16 +291,17 @@ class GeneralizeConfig:
         high=100.0,
     )
     adapt_backward_sweep: bool = param(
-        False,
+        True,
         "after each adaptation episode, apply its worker transitions once more in reverse "
         "order, every method alike: one-step Q-learning moves a goal's reward one step back "
         "per episode, the sweep carries it to the start in one",
     )
     adapt_count_bonus: float = param(
-        0.0,
+        0.3,
         "count-based exploration while adapting, every method alike: the worker acts on its "
         "values plus k / sqrt(1 + n), n the times this adaptation took the action there (not "
-        "learned, not in evaluations); 0: off",
+        "learned, not in evaluations); 0: off. Without it and the sweep a trained worker "
+        "rarely turns into a corridor that led away from its old goals",
         low=0.0,
         high=100.0,
     )

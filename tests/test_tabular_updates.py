@@ -306,3 +306,8 @@ def test_the_count_bonus_prefers_what_the_adaptation_has_not_tried_and_only_when
     assert agent.worker_q[0, start, 0].tolist() == [0.0, 0.5, 0.49, 0.0]
     plain = HierarchyRunner(agent, env, params, None, np.random.default_rng(0), goal)
     assert plain.tries is None  # training and evaluations act on the values alone
+    # an env whose episode is over this round still moves; its moves are not counted
+    pair = BatchedGridMaze(spec, 2, max_episode_steps=1)
+    runner = HierarchyRunner(agent, pair, params, None, rng, goal * 2, count_bonus=0.3)
+    runner.step(0.0, 0.0, learn_worker=False, active=np.array([True, False]))
+    assert runner.tries[0, start, 0].tolist() == [0, 1, 0, 0]

@@ -1,11 +1,12 @@
 #!/usr/bin/env bash
 # The generalisation protocol with the defaults (budget 100) on two unseen mazes of long
-# shared corridors, 4 training goals, 5 seeds, methods ihrl, ihrl_uvfa and scratch: the 21x21
-# labyrinth and the 25x25 depth-first maze (docs/results/mazes/), and plain ihrl with the
-# adapting master's previous optimistic start; for contrast, an open 19x19 cave of pillars
-# (cave19.txt, goals drawn at random as a new user might); ihrl and scratch adapting at step
-# size 1 on all three, and with the backward sweep and count bonus (opt-in); written to
-# docs/results/generalize_long_mazes.json. Run from the repository root with the venv active:
+# shared corridors, 4 training goals, 5 seeds, methods ihrl, ihrl_uvfa, scratch, scratch_zero:
+# the 21x21 labyrinth and the 25x25 depth-first maze (docs/results/mazes/); for contrast, an
+# open 19x19 cave of pillars (cave19.txt, goals drawn at random as a new user might). The same
+# without the adaptation's backward sweep and count bonus (the previous defaults), and with
+# them off: plain ihrl with the adapting master's previous optimistic start, ihrl and scratch
+# adapting at step size 1. Written to docs/results/generalize_long_mazes.json. Run from the
+# repository root with the venv active:
 #   bash docs/results/generalize_long_mazes.sh            # every study
 #   bash docs/results/generalize_long_mazes.sh NAME...    # only these; the file keeps the others
 set -euo pipefail
@@ -21,23 +22,24 @@ study() {  # name, maze file, "other arguments", then the training goals
   done
 }
 lab=(docs/results/mazes/labyrinth.txt) dfs=(docs/results/mazes/dfs25.txt)
-study labyrinth_4goals "${lab[@]}" "--methods ihrl ihrl_uvfa scratch" 5,17 13,19 1,14 17,3
-study dfs25_4goals "${dfs[@]}" "--methods ihrl ihrl_uvfa scratch" 6,9 21,20 19,23 5,6
-study cave19_4goals docs/results/mazes/cave19.txt "--methods ihrl ihrl_uvfa scratch" 13,14 9,7 17,2 8,13
-# the adapting master at the training's optimistic start (the previous protocol)
-opt="--methods ihrl --adapt-master-init 1"
+all="--methods ihrl ihrl_uvfa scratch scratch_zero"
+study labyrinth_4goals "${lab[@]}" "$all" 5,17 13,19 1,14 17,3
+study dfs25_4goals "${dfs[@]}" "$all" 6,9 21,20 19,23 5,6
+study cave19_4goals docs/results/mazes/cave19.txt "$all" 13,14 9,7 17,2 8,13
+# without the backward sweep and the count bonus (the previous round's defaults)
+off="--no-adapt-backward-sweep --adapt-count-bonus 0" three="--methods ihrl ihrl_uvfa scratch"
+study labyrinth_4goals_no_sweep_bonus "${lab[@]}" "$three $off" 5,17 13,19 1,14 17,3
+study dfs25_4goals_no_sweep_bonus "${dfs[@]}" "$three $off" 6,9 21,20 19,23 5,6
+study cave19_4goals_no_sweep_bonus docs/results/mazes/cave19.txt "$three $off" 13,14 9,7 17,2 8,13
+# without them: the adapting master at the training's optimistic start (the previous protocol)
+opt="--methods ihrl --adapt-master-init 1 $off"
 study labyrinth_4goals_adapt_optimistic "${lab[@]}" "$opt" 5,17 13,19 1,14 17,3
 study dfs25_4goals_adapt_optimistic "${dfs[@]}" "$opt" 6,9 21,20 19,23 5,6
-# every method's worker adapting at step size 1 (--adapt-lr 1) instead of the training's 0.5
-lr1="--methods ihrl scratch --adapt-lr 1"
+# without them: every method's worker adapting at step size 1 instead of the training's 0.5
+lr1="--methods ihrl scratch --adapt-lr 1 $off"
 study labyrinth_4goals_adapt_lr1 "${lab[@]}" "$lr1" 5,17 13,19 1,14 17,3
 study dfs25_4goals_adapt_lr1 "${dfs[@]}" "$lr1" 6,9 21,20 19,23 5,6
 study cave19_4goals_adapt_lr1 docs/results/mazes/cave19.txt "$lr1" 13,14 9,7 17,2 8,13
-# every method's worker with the backward sweep and the count bonus 0.3 (opt-in, this round)
-sb="--methods ihrl scratch --adapt-backward-sweep --adapt-count-bonus 0.3"
-study labyrinth_4goals_sweep_bonus "${lab[@]}" "$sb" 5,17 13,19 1,14 17,3
-study dfs25_4goals_sweep_bonus "${dfs[@]}" "$sb" 6,9 21,20 19,23 5,6
-study cave19_4goals_sweep_bonus docs/results/mazes/cave19.txt "$sb" 13,14 9,7 17,2 8,13
 # parallel invocations merge in turn
 flock /tmp/ihrl-generalize-long.lock \
   python docs/results/merge_generalization.py "$out" docs/results/generalize_long_mazes.json

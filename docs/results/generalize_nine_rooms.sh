@@ -1,9 +1,10 @@
 #!/usr/bin/env bash
 # The generalisation protocol on the built-in 19x19 nine-rooms maze with the defaults (8 codes,
-# its 8 goals), 5 seeds, budget 300 episodes (scratch needs over 100), written to
-# docs/results/generalize_nine_rooms.json, one entry per study: every method (nine_rooms), and
-# ihrl and scratch adapting at step size 1 (nine_rooms_adapt_lr1). Run from the repository
-# root with the venv active:
+# its 8 goals), 5 seeds, budget 300 episodes, written to docs/results/generalize_nine_rooms.json,
+# one entry per study: every method (nine_rooms); the same without the adaptation's backward
+# sweep and count bonus (the previous defaults, nine_rooms_no_sweep_bonus), and, also without
+# them, ihrl and scratch adapting at step size 1 (nine_rooms_adapt_lr1). Run from the
+# repository root with the venv active:
 #   bash docs/results/generalize_nine_rooms.sh            # every study
 #   bash docs/results/generalize_nine_rooms.sh NAME...    # only these; the file keeps the others
 set -euo pipefail
@@ -19,8 +20,10 @@ study() {  # name, then the other arguments; two seeds at a time
   done
   wait
 }
+off=(--no-adapt-backward-sweep --adapt-count-bonus 0)
 study nine_rooms
-study nine_rooms_adapt_lr1 --methods ihrl scratch --adapt-lr 1
+study nine_rooms_no_sweep_bonus "${off[@]}"
+study nine_rooms_adapt_lr1 --methods ihrl scratch --adapt-lr 1 "${off[@]}"
 # parallel invocations merge in turn
 flock /tmp/ihrl-generalize-nine.lock \
   python docs/results/merge_generalization.py "$out" docs/results/generalize_nine_rooms.json

@@ -6,7 +6,9 @@
 # six rooms with one-cell doors, goals drawn at random; a 21x21 comb of ten dead-end teeth off
 # one corridor and 23x23 concentric rings with one gap each, added after the others),
 # as a new user would give them: `ihrl generalize grid --maze FILE --train-goals ... --codes N`,
-# 4 and 8 training goals, 5 seeds, method ihrl_uvfa; written to docs/results/uvfa_mazes.json.
+# 4 and 8 training goals, 5 seeds, method ihrl_uvfa; the adaptation without its backward sweep
+# and count bonus (made before they were the defaults; zero-shot and training do not use them);
+# written to docs/results/uvfa_mazes.json.
 # Run from the repository root with the venv active:
 #   bash docs/results/uvfa_mazes.sh            # every study
 #   bash docs/results/uvfa_mazes.sh NAME...    # only these; the file keeps the others' entries
@@ -18,7 +20,8 @@ study() {  # name, maze file, then the training goals
   [[ "$only" == "  " || "$only" == *" $name "* ]] || return 0
   for s in 0 1 2 3 4; do
     ihrl generalize grid --maze "$maze" --train-goals "$@" --codes $# --seed "$s" \
-      --methods ihrl_uvfa --out "$out/$name/seed$s" --no-progress > /dev/null
+      --methods ihrl_uvfa --no-adapt-backward-sweep --adapt-count-bonus 0 \
+      --out "$out/$name/seed$s" --no-progress > /dev/null
   done
 }
 study winding_4goals docs/results/mazes/winding.txt 1,13 13,13 9,1 5,9
