@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import os
 import sys
 from pathlib import Path
 
@@ -104,12 +105,16 @@ def main(argv: list[str] | None = None) -> int:
         return int(exc.code or 0)
     try:
         args.func(args)
+        sys.stdout.flush()  # a closed pipe is met here, not at the interpreter's exit
     except USAGE_ERRORS as exc:
         return fail(f"{exc}", 2)
     except NonFiniteError as exc:
         return fail(f"{exc}", 3)
     except TrialsFailed as exc:
         return fail(f"{exc}", 1)
+    except BrokenPipeError:  # the reader left (``ihrl mazes | head``): what it read stands
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())  # no flush error
+        return 1
     except OSError as exc:
         if args.debug:
             raise

@@ -1,3 +1,4 @@
+import os
 import subprocess
 import sys
 
@@ -29,6 +30,23 @@ def test_console_script_runs():
         text=True,
     )
     assert proc.returncode == 2 and proc.stderr.count("\n") == 1
+
+
+@pytest.mark.parametrize("unbuffered", ["1", ""])
+def test_a_reader_that_leaves_early_gets_no_error_message(unbuffered):
+    """``ihrl mazes | head -1``: the output stops where the reader left, with no error line
+    on stderr, whether the writes meet the closed pipe at once or at the final flush."""
+    read, write = os.pipe()
+    os.close(read)  # the reader has left before the first line
+    env = {**os.environ, "PYTHONUNBUFFERED": unbuffered}
+    proc = subprocess.run(
+        [sys.executable, "-m", "experiments.cli", "mazes"],
+        stdout=write,
+        stderr=subprocess.PIPE,
+        env=env,
+    )
+    os.close(write)
+    assert proc.stderr == b"" and proc.returncode == 1
 
 
 @pytest.mark.parametrize(
