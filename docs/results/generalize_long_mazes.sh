@@ -42,5 +42,5 @@ study dfs25_4goals_adapt_lr1 "${dfs[@]}" "$lr1" 6,9 21,20 19,23 5,6
 study cave19_4goals_adapt_lr1 docs/results/mazes/cave19.txt "$lr1" 13,14 9,7 17,2 8,13
 # parallel invocations merge in turn
 flock /tmp/ihrl-generalize-long.lock \
-  python docs/results/merge_generalization.py "$out" docs/results/generalize_long_mazes.json
+  python docs/results/merge_studies.py generalization "$out" docs/results/generalize_long_mazes.json
 rm -rf "$out"

@@ -26,5 +26,5 @@ study nine_rooms_no_sweep_bonus "${off[@]}"
 study nine_rooms_adapt_lr1 --methods ihrl scratch --adapt-lr 1 "${off[@]}"
 # parallel invocations merge in turn
 flock /tmp/ihrl-generalize-nine.lock \
-  python docs/results/merge_generalization.py "$out" docs/results/generalize_nine_rooms.json
+  python docs/results/merge_studies.py generalization "$out" docs/results/generalize_nine_rooms.json
 rm -rf "$out"

@@ -55,28 +55,7 @@ probe labyrinth_8goals_gamma0.99_steps2x 5 "${lab8[@]}" --codes 8 --gamma 0.99 -
   --steps 42200
 probe labyrinth_4goals_beta0 5 "${lab4[@]}" --codes 4 --beta 0 --gamma 0.95
 probe labyrinth_8goals_beta0 5 "${lab8[@]}" --codes 8 --beta 0 --gamma 0.95
-flock /tmp/ihrl-probes.lock python - "$out" <<'PY'  # parallel invocations merge in turn
-import json, sys
-from pathlib import Path
-from experiments.rundir import write_json
-from experiments.stats import aggregate
-keys = ("train_win_rate", "single_code_share", "mutual_information_nats",
-        "mutual_information_max_nats", "mutual_information_ceiling_nats", "env_steps")
-extra = ("mutual_information_per_episode_nats",)  # absent in probes run before it existed
-results = Path("docs/results/probes.json")
-out = json.loads(results.read_text()) if results.exists() else {}
-for probe in sorted(Path(sys.argv[1]).iterdir()):
-    runs = [json.loads((d / "metrics.json").read_text()) for d in sorted(probe.iterdir())]
-    out[probe.name] = {
-        "runs": [{k: r[k] for k in (*keys, *extra) if k in r} for r in runs],
-        "train_win_rate": aggregate([r["train_win_rate"] for r in runs]),
-        **{
-            f"{name}_over_log_k": aggregate(
-                [r[f"mutual_information{key}_nats"] / r["mutual_information_max_nats"] for r in runs]
-            )
-            for name, key in (("mi", ""), ("mi_per_episode", "_per_episode"), ("mi_ceiling", "_ceiling"))
-        },
-    }
-write_json(results, dict(sorted(out.items())))
-PY
+# parallel invocations merge in turn
+flock /tmp/ihrl-probes.lock \
+  python docs/results/merge_studies.py training "$out" docs/results/probes.json
 rm -rf "$out"

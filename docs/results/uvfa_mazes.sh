@@ -42,28 +42,7 @@ study comb21_4goals docs/results/mazes/comb21.txt 18,3 18,13 18,19 10,9
 study comb21_8goals docs/results/mazes/comb21.txt 18,3 18,13 18,19 10,9 12,5 6,17 15,11 1,19
 study rings23_4goals docs/results/mazes/rings23.txt 11,11 21,21 7,7 3,19
 study rings23_8goals docs/results/mazes/rings23.txt 11,11 21,21 7,7 3,19 19,3 15,15 1,12 9,5
-flock /tmp/ihrl-uvfa-mazes.lock python - "$out" <<'PY'  # parallel invocations merge in turn
-import json, sys
-from pathlib import Path
-from experiments.rundir import write_json
-from experiments.stats import aggregate
-results = Path("docs/results/uvfa_mazes.json")
-out = json.loads(results.read_text()) if results.exists() else {}
-for study in sorted(Path(sys.argv[1]).iterdir()):
-    runs = [json.loads((d / "generalization.json").read_text()) for d in sorted(study.iterdir())]
-    uvfa = [r["methods"]["ihrl_uvfa"] for r in runs]
-    trained = [json.loads((d / "train" / "metrics.json").read_text()) for d in sorted(study.iterdir())]
-    out[study.name] = {
-        "n_unseen_goals": runs[0]["n_unseen_goals"],
-        "feature_sets": [r["uvfa"]["feature_set"] for r in runs],
-        "train_win_rate": aggregate([t["train_win_rate"] for t in trained]),
-        "train_mi_over_log_k": aggregate(
-            [t["mutual_information_nats"] / t["mutual_information_max_nats"] for t in trained]
-        ),
-        "heldout_goal_mae_steps": aggregate([r["uvfa"]["heldout_goal_mae_steps"] for r in runs]),
-        **{k: aggregate([m[k] for m in uvfa]) for k in
-           ("zero_shot_win_rate", "median_episodes_to_solve", "final_win_rate")},
-    }
-write_json(results, dict(sorted(out.items())))
-PY
+# parallel invocations merge in turn
+flock /tmp/ihrl-uvfa-mazes.lock \
+  python docs/results/merge_studies.py uvfa "$out" docs/results/uvfa_mazes.json
 rm -rf "$out"
