@@ -316,10 +316,11 @@ class HierarchyRunner:
         if learn_worker:
             i = np.flatnonzero(live)
             moved = (self.copy, states, self.codes, actions, terms.total, nxt, terminated)
+            moved = tuple(v[i] for v in moved)
             lr = self.params.worker_lr if worker_lr is None else worker_lr
-            self.agent.worker_update(*(v[i] for v in moved), self.params.gamma, lr)
+            self.agent.worker_update(*moved, self.params.gamma, lr)
             if self._moves is not None:
-                self._moves.append((*(v[i] for v in moved), lr))
+                self._moves.append((*moved, lr))
         self.seg.add(terms.master, self.params.gamma)
         run.add(states, actions, self.codes, terms)
         done = terminated | truncated

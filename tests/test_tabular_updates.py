@@ -245,7 +245,7 @@ def test_one_goal_per_copy_batch_gives_the_assignment_loops_codes_and_random_str
 CORRIDOR = "#######\n#S...G#\n#######"
 
 
-def corridor_episode(backward_sweep: bool, count_bonus: float = 0.0):
+def corridor_episode(backward_sweep: bool):
     """One episode from Q = 0 at step size 1 along a 5-cell corridor (a random walk: every
     value ties), ended at the goal; the runner and its agent."""
     spec = MazeSpec.from_text(CORRIDOR)
@@ -260,7 +260,6 @@ def corridor_episode(backward_sweep: bool, count_bonus: float = 0.0):
         None,
         np.random.default_rng(0),
         goal,
-        count_bonus=count_bonus,
         backward_sweep=backward_sweep,
     )
     while not runner.step(0.0, 0.0)[0]:
