@@ -71,12 +71,16 @@ class TabularHierarchy:
         batch order: a transition repeating an earlier one's entry waits for the next round,
         so every transition counts (a fancy-index write keeps one per entry)."""
         q = self.worker_q
-        for i in sequential_rounds(np.ravel_multi_index((cp, s, c, a), q.shape)):
+        rounds = sequential_rounds(np.ravel_multi_index((cp, s, c, a), q.shape))
+        for i in rounds:
             boot = q[cp[i], s_next[i], c[i]].max(axis=1) * (1.0 - terminated[i])
             target = reward[i] + gamma * boot
             q_sa = q[cp[i], s[i], c[i], a[i]]
             q[cp[i], s[i], c[i], a[i]] = q_sa + lr * (target - q_sa)
-        np.add.at(self.worker_visits, (cp, s, c, a), 1)
+        if len(rounds) == 1:  # no entry repeats
+            self.worker_visits[cp, s, c, a] += 1
+        else:
+            np.add.at(self.worker_visits, (cp, s, c, a), 1)
 
     def master_update(self, segments: tuple, lr: float, gamma: float) -> None:
         """One SMDP Q-learning step per closed segment ``(cp, s0, g, h, c, ret, k, s1, term)``:
@@ -109,11 +113,12 @@ class TabularHierarchy:
         return clone
 
 
-def sequential_rounds(keys: np.ndarray) -> list[np.ndarray]:
+def sequential_rounds(keys: np.ndarray) -> list[np.ndarray | slice]:
     """Positions of a batch, split into rounds in which no key repeats, keeping batch order
-    within each key: round r holds every key's (r + 1)-th occurrence."""
-    if len(np.unique(keys)) == len(keys):
-        return [np.arange(len(keys))]
+    within each key: round r holds every key's (r + 1)-th occurrence. A batch without a
+    repeat is one round, the whole batch (a slice: views, no copies)."""
+    if distinct(keys):
+        return [slice(None)]
     order = np.argsort(keys, kind="stable")
     ranked = keys[order]
     first = np.r_[True, ranked[1:] != ranked[:-1]]
@@ -121,6 +126,20 @@ def sequential_rounds(keys: np.ndarray) -> list[np.ndarray]:
     rank = np.empty(len(keys), dtype=np.int64)
     rank[order] = np.arange(len(keys)) - group_start
     return [np.flatnonzero(rank == r) for r in range(rank.max() + 1)]
+
+
+def distinct(keys: np.ndarray) -> bool:
+    """Whether no key repeats; a batch in increasing order (one env per copy) needs no sort."""
+    if len(keys) < 2 or (keys[1:] > keys[:-1]).all():
+        return True
+    ranked = np.sort(keys)
+    return not (ranked[1:] == ranked[:-1]).any()
+
+
+def goals_per_copy(copy: np.ndarray, goals: np.ndarray, copies: int) -> list[np.ndarray]:
+    """Each copy's distinct goals, sorted (one sort for all copies)."""
+    pairs = np.unique(np.stack([copy, goals], axis=1), axis=0)  # sorted by copy, then goal
+    return np.split(pairs[:, 1], np.searchsorted(pairs[:, 0], np.arange(1, copies)))
 
 
 def epsilon_greedy(values: np.ndarray, epsilon: float, rng: np.random.Generator) -> np.ndarray:
@@ -157,13 +176,14 @@ class RunningEpisodes:
         self.traces: list[list[tuple]] = [[] for _ in range(n)]  # (s, a, c, *rewards)
 
     def push_window(self, states: np.ndarray, actions: np.ndarray) -> None:
-        self.hist_s = np.roll(self.hist_s, -1, axis=1)
-        self.hist_a = np.roll(self.hist_a, -1, axis=1)
-        self.hist_s[:, -1], self.hist_a[:, -1] = states, actions
+        for hist, latest in ((self.hist_s, states), (self.hist_a, actions)):
+            hist[:, :-1] = hist[:, 1:]  # numpy buffers overlapping copies
+            hist[:, -1] = latest
 
     def add(self, states, actions, codes, terms: RewardTerms) -> None:
         self.t += 1
-        self.terms += np.stack([terms.env, terms.posterior, terms.planner], axis=1)
+        for column, term in enumerate((terms.env, terms.posterior, terms.planner)):
+            self.terms[:, column] += term
         if self.record:
             learned = np.stack(terms.weighted(), axis=1)  # the terms as the worker adds them
             for i, trace in enumerate(self.traces):
@@ -171,22 +191,19 @@ class RunningEpisodes:
 
     def finish(self, idx: np.ndarray, goals, terminated, keep: np.ndarray) -> list[Episode]:
         """End the episodes of envs ``idx``; the ones in ``keep`` are returned as episodes."""
-        episodes = []
-        for i in idx[keep[idx]]:
-            ep = Episode(
-                env=int(i),
-                goal=int(goals[i]),
-                success=bool(terminated[i]),
-                length=int(self.t[i]),
-                returns=dict(zip(TERMS, self.terms[i].tolist(), strict=True)),
-            )
-            if self.record:
-                states, actions, codes, *rewards = zip(*self.traces[i], strict=True)
+        kept = idx[keep[idx]]
+        columns = (kept, goals[kept], terminated[kept], self.t[kept], self.terms[kept])
+        episodes = [
+            Episode(env=i, goal=g, success=ok, length=t, returns=dict(zip(TERMS, r, strict=True)))
+            for i, g, ok, t, r in zip(*(c.tolist() for c in columns), strict=True)
+        ]
+        if self.record:
+            for ep in episodes:
+                states, actions, codes, *rewards = zip(*self.traces[ep.env], strict=True)
                 ep.states, ep.actions, ep.codes = list(states), list(actions), list(codes)
                 ep.rewards = [list(r) for r in zip(*rewards, strict=True)]
-            episodes.append(ep)
-        for i in idx:
-            self.traces[i] = []
+            for i in idx.tolist():
+                self.traces[i] = []
         self.t[idx] = 0
         self.hist_s[idx] = -1
         self.hist_a[idx] = -1
@@ -219,20 +236,25 @@ class HierarchyRunner:
         starts: np.ndarray | None = None,
         count_bonus: float = 0.0,
         backward_sweep: bool = False,
+        report_episodes: bool = True,
     ) -> None:
         """``count_bonus`` and ``backward_sweep``: the adaptation's exploration and sweep
-        (see :class:`experiments.settings.GeneralizeConfig`); off in training."""
+        (see :class:`experiments.settings.GeneralizeConfig`); off in training. Without
+        ``report_episodes`` no finished episode is kept for :meth:`take_episodes` (a run
+        that never reads them would hold every one, and the garbage collector would walk
+        them all again and again)."""
         self.agent, self.env, self.params, self.rng = agent, env, params, rng
         self.posterior, self.posterior_trainer = posterior, posterior_trainer
         self.goal_pool = np.asarray(goal_pool, dtype=np.int64)
         n = env.n
         self.copy = np.zeros(n, dtype=np.int64) if copy_of_env is None else copy_of_env
         self.record = record
+        self.report_episodes = report_episodes
         self.starts = starts
         self.window = params.window
         pools = [np.unique(self.goal_pool)] * (1 + int(self.copy.max()))
         if copy_of_env is not None and len(self.goal_pool) == n:  # a copy: its envs' goals
-            pools = [np.unique(self.goal_pool[self.copy == cp]) for cp in range(len(pools))]
+            pools = goals_per_copy(self.copy, self.goal_pool, len(pools))
         self._copy_goals = pools
         # each copy's only goal (the generalisation protocol), or None
         self._only_goal = np.concatenate(pools) if all(len(g) == 1 for g in pools) else None
@@ -331,7 +353,8 @@ class HierarchyRunner:
                 ended = terminated | truncated if self.params.code_mode == "fixed" else terminated
                 self._close_segments(done & live, nxt, terminal=ended)
             idx = np.flatnonzero(done)
-            self.episodes += run.finish(idx, goals, terminated, keep=live)
+            reported = live if self.report_episodes else np.zeros_like(live)
+            self.episodes += run.finish(idx, goals, terminated, keep=reported)
             if resample_goals and len(self.goal_pool) != env.n:
                 env.goals[idx] = self._draw_goals(len(idx))
         self._vector_steps += 1
@@ -371,17 +394,21 @@ class HierarchyRunner:
         assignment of the copy's goals to codes with no code beyond its share; exact ties
         broken at random (seeded), a uniform code with prob. ``eps_master``."""
         shape = (len(self._copy_goals), self.agent.worker_q.shape[1], self.params.codes + 1)
-        keys = np.ravel_multi_index((self.copy[idx], states, held), shape)
-        keys, which = np.unique(keys, return_inverse=True)  # sorted like (copy, state, held)
-        groups = np.stack(np.unravel_index(keys, shape), axis=1)
+        cps, hs = self.copy[idx], held
+        keys = np.ravel_multi_index((cps, states, hs), shape)
+        if (keys[1:] > keys[:-1]).all():  # each decision its own group, in order
+            which = np.arange(len(idx))
+        else:
+            keys, which = np.unique(keys, return_inverse=True)  # sorted like (copy, state, held)
+            cps, states, hs = np.unravel_index(keys, shape)
         if self._only_goal is not None:
             # (the generalisation protocol) each group's best code, in one batch, with the
             # tie noise the loop below would draw, in the same order
-            cp, s, h = groups.T
-            q = self.agent.master_values(cp, s, self._only_goal[cp], h)
+            q = self.agent.master_values(cps, states, self._only_goal[cps], hs)
             codes = (q + 1e-9 * self.rng.random(q.shape)).argmax(axis=1)[which]
         else:
             codes = np.empty(len(idx), dtype=np.int64)
+            groups = zip(cps.tolist(), states.tolist(), hs.tolist(), strict=True)
             for i, (cp, s, h) in enumerate(groups):
                 goals = self._copy_goals[cp]
                 n = len(goals)
@@ -467,10 +494,12 @@ def greedy_episodes(
         starts=starts,
     )
     finished: dict[int, Episode] = {}
+    pending = np.ones(len(goals), dtype=bool)  # an env that is done moves on, unreported
     for _ in range(max_steps):
-        runner.step(0.0, 0.0, learn_worker=False, learn_master=False, resample_goals=False)
+        runner.step(0.0, 0.0, False, False, resample_goals=False, active=pending)
         for rec in runner.take_episodes():
-            finished.setdefault(rec.env, rec)
-        if len(finished) == len(goals):
+            finished[rec.env] = rec
+            pending[rec.env] = False
+        if not pending.any():
             break
     return [finished[i] for i in range(len(goals))]
