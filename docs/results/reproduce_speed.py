@@ -1,13 +1,15 @@
 """The reproduction's wall clock at an earlier commit and at this working tree, back to back.
 
-    python docs/results/reproduce_speed.py BASE_COMMIT OUT.json [--rounds N]
+    python docs/results/reproduce_speed.py BASE_COMMIT OUT.json [--rounds N] [--keep FILE.json]
 
 Runs ``ihrl reproduce`` (both study mazes, 5 seeds, Ray on every core) at BASE_COMMIT (a
 temporary git worktree, imported first through PYTHONPATH, Ray's workers too) and at the
 working tree, alternating for N rounds, nothing else should run beside it. Machines differ
 2-3x between sessions, so only the ratio within one run says what a change bought. Every
 number but the wall clocks must be identical (a speed change that alters a result is a
-defect): the script checks the summaries and stops with exit 1 where they differ.
+defect): the script checks the summaries and stops with exit 1 where they differ. With
+``--keep``, the working tree's first summary is kept there (``.json`` and ``.md``), as
+``ihrl reproduce --results FILE.json`` writes it.
 """
 
 from __future__ import annotations
@@ -15,6 +17,7 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import shutil
 import subprocess
 import sys
 import tempfile
@@ -47,6 +50,7 @@ def main() -> None:
     parser.add_argument("base", help="the commit to compare with")
     parser.add_argument("out", type=Path, help="where the timings go (JSON)")
     parser.add_argument("--rounds", type=int, default=1, help="alternating pairs of runs")
+    parser.add_argument("--keep", type=Path, help="keep the working tree's summary here")
     args = parser.parse_args()
     head = subprocess.run(
         ["git", "-C", str(ROOT), "rev-parse", "HEAD"], capture_output=True, text=True, check=True
@@ -63,7 +67,11 @@ def main() -> None:
             summaries = {}
             for r in range(args.rounds):
                 for name, tree in (("base", base_tree), ("head", ROOT)):
-                    summary = reproduce(tree, Path(tmp) / f"{name}{r}")
+                    out = Path(tmp) / f"{name}{r}"
+                    summary = reproduce(tree, out)
+                    if name == "head" and r == 0 and args.keep:
+                        for suffix in (".json", ".md"):
+                            shutil.copyfile(out.with_suffix(suffix), args.keep.with_suffix(suffix))
                     walls[name].append(summary["wall_clock_s"])
                     summaries.setdefault(name, without_clocks(summary))
                     print(f"round {r} {name}: {summary['wall_clock_s']:.0f} s", flush=True)
