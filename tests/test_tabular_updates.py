@@ -243,6 +243,47 @@ def test_one_goal_per_copy_batch_gives_the_assignment_loops_codes_and_random_str
         codes = runner._equipartition(idx, states, np.full(4, 4), 0.0)
         picked.append((codes.tolist(), runner.rng.random()))
     assert picked[0] == picked[1]
+    # decisions out of (copy, state, followed code) order take the sorting path: each group
+    # gets the noise it gets in order, so each env its code, and the generator ends alike
+    runner = HierarchyRunner(
+        agent, env, params, None, np.random.default_rng(0), goals, copy_of_env=np.arange(4)
+    )
+    reverse = runner._equipartition(idx[::-1], states[::-1], np.full(4, 4), 0.0)
+    assert (reverse[::-1].tolist(), runner.rng.random()) == picked[0]
+
+
+def test_a_run_that_reports_no_episode_learns_exactly_what_a_reporting_one_learns():
+    """The adaptation reads no finished episode: without reports nothing is kept, and the
+    tables, the envs and the generator end where a reporting run leaves them."""
+    spec = MazeSpec.from_text("#######\n#G...G#\n#..S..#\n#G...G#\n#######")
+    goals = np.array([spec.index(g) for g in spec.goals])
+    ends = []
+    for report in (True, False):
+        agent = TabularHierarchy(spec.n_states, 1, 4, 2, 1.0, 1.0, copies=4)
+        env = BatchedGridMaze(spec, 4, max_episode_steps=6)
+        params = TabularParams(codes=2, beta=0.0, gamma=0.9)
+        runner = HierarchyRunner(
+            agent,
+            env,
+            params,
+            None,
+            np.random.default_rng(3),
+            goals,
+            copy_of_env=np.arange(4),
+            count_bonus=0.3,
+            report_episodes=report,
+        )
+        agent.goal_slot = np.zeros(spec.n_states, dtype=np.int64)  # one goal per copy
+        active = np.ones(4, dtype=bool)
+        for _ in range(40):
+            active &= ~runner.step(0.1, 0.3, active=active)
+            if not active.any():
+                active[:] = True
+        episodes = runner.take_episodes()
+        assert bool(episodes) == report
+        ends.append((agent.worker_q, agent.master_q, env.states, runner.rng.random()))
+    for reported, silent in zip(*ends, strict=True):
+        assert np.array_equal(reported, silent)
 
 
 CORRIDOR = "#######\n#S...G#\n#######"
