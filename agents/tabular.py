@@ -496,7 +496,9 @@ def greedy_episodes(
     finished: dict[int, Episode] = {}
     pending = np.ones(len(goals), dtype=bool)  # an env that is done moves on, unreported
     for _ in range(max_steps):
-        runner.step(0.0, 0.0, False, False, resample_goals=False, active=pending)
+        runner.step(
+            0.0, 0.0, learn_worker=False, learn_master=False, resample_goals=False, active=pending
+        )
         for rec in runner.take_episodes():
             finished[rec.env] = rec
             pending[rec.env] = False
