@@ -128,9 +128,15 @@ def sequential_rounds(keys: np.ndarray) -> list[np.ndarray | slice]:
     return [np.flatnonzero(rank == r) for r in range(rank.max() + 1)]
 
 
+def increasing(keys: np.ndarray) -> bool:
+    """Whether the keys are strictly increasing: distinct and already sorted, as a batch
+    with one env per copy is."""
+    return bool((keys[1:] > keys[:-1]).all())
+
+
 def distinct(keys: np.ndarray) -> bool:
-    """Whether no key repeats; a batch in increasing order (one env per copy) needs no sort."""
-    if len(keys) < 2 or (keys[1:] > keys[:-1]).all():
+    """Whether no key repeats; a batch already in order needs no sort."""
+    if increasing(keys):
         return True
     ranked = np.sort(keys)
     return not (ranked[1:] == ranked[:-1]).any()
@@ -252,9 +258,11 @@ class HierarchyRunner:
         self.report_episodes = report_episodes
         self.starts = starts
         self.window = params.window
-        pools = [np.unique(self.goal_pool)] * (1 + int(self.copy.max()))
+        copies = 1 + int(self.copy.max())
         if copy_of_env is not None and len(self.goal_pool) == n:  # a copy: its envs' goals
-            pools = goals_per_copy(self.copy, self.goal_pool, len(pools))
+            pools = goals_per_copy(self.copy, self.goal_pool, copies)
+        else:
+            pools = [np.unique(self.goal_pool)] * copies
         self._copy_goals = pools
         # each copy's only goal (the generalisation protocol), or None
         self._only_goal = np.concatenate(pools) if all(len(g) == 1 for g in pools) else None
@@ -396,7 +404,7 @@ class HierarchyRunner:
         shape = (len(self._copy_goals), self.agent.worker_q.shape[1], self.params.codes + 1)
         cps, hs = self.copy[idx], held
         keys = np.ravel_multi_index((cps, states, hs), shape)
-        if (keys[1:] > keys[:-1]).all():  # each decision its own group, in order
+        if increasing(keys):  # each decision its own group, in order
             which = np.arange(len(idx))
         else:
             keys, which = np.unique(keys, return_inverse=True)  # sorted like (copy, state, held)

@@ -73,9 +73,9 @@ def test_sequential_rounds_hold_each_key_once_in_batch_order():
     keys = np.array([5, 3, 5, 5, 3, 7])
     rounds = sequential_rounds(keys)
     assert [r.tolist() for r in rounds] == [[0, 1, 5], [2, 4], [3]]
-    for distinct in ([4, 1, 9], [1, 4, 9], [2]):  # one round of everything, in or out of order
-        (whole,) = sequential_rounds(np.array(distinct))
-        assert np.arange(len(distinct))[whole].tolist() == list(range(len(distinct)))
+    for unrepeated in ([4, 1, 9], [1, 4, 9], [2]):  # one round of all, in or out of order
+        (whole,) = sequential_rounds(np.array(unrepeated))
+        assert np.arange(len(unrepeated))[whole].tolist() == list(range(len(unrepeated)))
 
 
 def test_ties_are_broken_at_random_and_seeded():
