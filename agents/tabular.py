@@ -242,10 +242,12 @@ class HierarchyRunner:
         starts: np.ndarray | None = None,
         count_bonus: float = 0.0,
         backward_sweep: bool = False,
+        shared_counts: bool = False,
         report_episodes: bool = True,
     ) -> None:
-        """``count_bonus`` and ``backward_sweep``: the adaptation's exploration and sweep
-        (see :class:`experiments.settings.GeneralizeConfig`); off in training. Without
+        """``count_bonus``, ``shared_counts`` and ``backward_sweep``: the adaptation's
+        exploration and sweep (see :class:`experiments.settings.GeneralizeConfig`); off in
+        training. Without
         ``report_episodes`` no finished episode is kept for :meth:`take_episodes` (a run
         that never reads them would hold every one, and the garbage collector would walk
         them all again and again)."""
@@ -268,7 +270,10 @@ class HierarchyRunner:
         self._only_goal = np.concatenate(pools) if all(len(g) == 1 for g in pools) else None
         self._segments: list[tuple[np.ndarray, ...]] = []
         self.count_bonus = count_bonus
-        self.tries = np.zeros(agent.worker_q.shape, dtype=np.int64) if count_bonus else None
+        # the bonus's counts: per (copy, state, code, action), or over every code
+        q = agent.worker_q.shape
+        counted = (q[0], q[1], 1, q[3]) if shared_counts else q
+        self.tries = np.zeros(counted, dtype=np.int64) if count_bonus else None
         self._moves: list[tuple[np.ndarray, ...]] | None = [] if backward_sweep else None
         self._vector_steps = 0
         self.episodes: list[Episode] = []
@@ -334,7 +339,8 @@ class HierarchyRunner:
         self._choose_codes(states, first, live, eps_master, learn_master)
         values = self.agent.worker_q[self.copy, states, self.codes]
         if self.tries is not None:  # optimism for what this adaptation has not tried yet
-            tried = (self.copy, states, self.codes)
+            shared = self.tries.shape[2] == 1  # one count for every code (or one code)
+            tried = (self.copy, states, np.zeros_like(self.codes) if shared else self.codes)
             values = values + self.count_bonus / np.sqrt(1.0 + self.tries[tried])
         actions = epsilon_greedy(values, eps_worker, self.rng)
         if self.tries is not None:  # the moves of envs that are done this round do not count

@@ -174,6 +174,7 @@ def adapt(
         copy_of_env=copies,
         count_bonus=gen.adapt_count_bonus,
         backward_sweep=gen.adapt_backward_sweep,
+        shared_counts=gen.adapt_shared_counts,
         report_episodes=False,  # the greedy evaluations measure the adaptation
     )
     start = spec.index(spec.starts[0])

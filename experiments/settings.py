@@ -299,11 +299,17 @@ class GeneralizeConfig:
     adapt_count_bonus: float = param(
         0.3,
         "count-based exploration while adapting, every method alike: the worker acts on its "
-        "values plus k / sqrt(1 + n), n the times this adaptation took the action there (not "
-        "learned, not in evaluations); 0: off. Without it and the sweep a trained worker "
-        "rarely turns into a corridor that led away from its old goals",
+        "values plus k / sqrt(1 + n), n the times this adaptation took the action there with "
+        "the code it follows (not learned, not in evaluations); 0: off. Without it and the "
+        "sweep a trained worker rarely turns into a corridor that led away from its old goals",
         low=0.0,
         high=100.0,
+    )
+    adapt_shared_counts: bool = param(
+        False,
+        "count the bonus's n over every code of an unseen goal's copy instead of per code, so "
+        "a code does not try again what another code's episode has tried (the hierarchy; a "
+        "flat learner has one code); measured in the README on mazes of 25 and 36 rooms",
     )
     methods: list[GridMethod] = param(list(GRID_METHODS), "methods to compare")
     zero_shot_draws: int = param(

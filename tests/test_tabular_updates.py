@@ -354,3 +354,30 @@ def test_the_count_bonus_prefers_what_the_adaptation_has_not_tried_and_only_when
     runner = HierarchyRunner(agent, pair, params, None, rng, goal * 2, count_bonus=0.3)
     runner.step(0.0, 0.0, learn_worker=False, active=np.array([True, False]))
     assert runner.tries[0, start, 0].tolist() == [0, 1, 0, 0]
+
+
+@pytest.mark.parametrize("shared", [False, True])
+def test_shared_counts_let_a_code_skip_what_another_code_has_tried(shared):
+    """Code 0 takes the better of two moves 0.01 apart; then code 1, whose values are the
+    same, takes it again when each code counts its own tries, and the other move when the
+    codes share one count (0.3 / sqrt(2) < 0.3 - 0.01)."""
+    spec = MazeSpec.from_text(OPEN)
+    start, goal = spec.index(spec.starts[0]), spec.index(spec.goals[0])
+    agent = TabularHierarchy(spec.n_states, spec.n_states, 4, 2, 0.0, 0.0)
+    agent.worker_q[0, start] = [0.0, 0.5, 0.49, 0.0]
+    env = BatchedGridMaze(spec, 1, max_episode_steps=1)
+    params = TabularParams(codes=2, beta=0.0, gamma=0.9, worker_lr=0.5)
+    rng = np.random.default_rng(0)
+    runner = HierarchyRunner(
+        agent, env, params, None, rng, [goal], count_bonus=0.3, shared_counts=shared
+    )
+    taken = []
+    for code in (0, 1):  # one-step episodes from the start, the master made to pick `code`
+        agent.master_q[0, start, goal, 2] = np.eye(2)[code]
+        counts = runner.tries[0, start, 0 if shared else code]
+        before = counts.copy()
+        runner.step(0.0, 0.0, learn_worker=False, learn_master=False)
+        assert runner.codes[0] == code
+        taken.append(int(np.argmax(counts - before)))
+    assert taken == ([1, 2] if shared else [1, 1])
+    assert runner.tries.shape[2] == (1 if shared else 2)

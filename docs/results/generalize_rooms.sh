@@ -1,0 +1,42 @@
+#!/usr/bin/env bash
+# The generalisation protocol on mazes of rooms with the defaults (8 codes, 8 goals), 5 seeds,
+# budget 300 episodes, written to docs/results/generalize_rooms.json, one entry per study:
+# every method on the built-in 19x19 nine rooms (nine_rooms) and 25x25 sixteen rooms
+# (sixteen_rooms), and ihrl, ihrl_uvfa and scratch on a 31x31 maze of 36 rooms that is no
+# built-in (docs/results/mazes/rooms36.txt, its G cells the goals; rooms36); on nine rooms
+# also the same without the adaptation's backward sweep and count bonus (the previous
+# defaults, nine_rooms_no_sweep_bonus) and, also without them, ihrl and scratch adapting at
+# step size 1 (nine_rooms_adapt_lr1); the hierarchy with the bonus's counts shared by every
+# code (*_shared_counts). Run from the repository root with the venv active:
+#   bash docs/results/generalize_rooms.sh            # every study
+#   bash docs/results/generalize_rooms.sh NAME...    # only these; the file keeps the others
+# IHRL_SEEDS="0" runs only these seeds (default 0 1 2 3 4); IHRL_PARALLEL=1 one seed at a
+# time (default 2).
+set -euo pipefail
+out=$(mktemp -d)
+only=" $* " parallel=${IHRL_PARALLEL:-2} seeds=${IHRL_SEEDS:-0 1 2 3 4}
+study() {  # name, maze, then the other arguments
+  local name=$1 maze=$2; shift 2
+  [[ "$only" == "  " || "$only" == *" $name "* ]] || return 0
+  local running=0
+  for s in $seeds; do
+    ihrl generalize grid --maze "$maze" --codes 8 --budget 300 --seed "$s" "$@" \
+      --out "$out/$name/seed$s" --no-progress > /dev/null &
+    if (( ++running % parallel == 0 )); then wait; fi
+  done
+  wait
+}
+off=(--no-adapt-backward-sweep --adapt-count-bonus 0)
+study nine_rooms nine_rooms
+study nine_rooms_no_sweep_bonus nine_rooms "${off[@]}"
+study nine_rooms_adapt_lr1 nine_rooms --methods ihrl scratch --adapt-lr 1 "${off[@]}"
+study sixteen_rooms sixteen_rooms
+hierarchy=(--methods ihrl ihrl_uvfa)
+study sixteen_rooms_shared_counts sixteen_rooms "${hierarchy[@]}" --adapt-shared-counts
+rooms36=docs/results/mazes/rooms36.txt
+study rooms36 "$rooms36" --methods ihrl ihrl_uvfa scratch
+study rooms36_shared_counts "$rooms36" "${hierarchy[@]}" --adapt-shared-counts
+# parallel invocations merge in turn
+flock /tmp/ihrl-generalize-rooms.lock \
+  python docs/results/merge_studies.py generalization "$out" docs/results/generalize_rooms.json
+rm -rf "$out"
