@@ -247,10 +247,9 @@ class HierarchyRunner:
     ) -> None:
         """``count_bonus``, ``shared_counts`` and ``backward_sweep``: the adaptation's
         exploration and sweep (see :class:`experiments.settings.GeneralizeConfig`); off in
-        training. Without
-        ``report_episodes`` no finished episode is kept for :meth:`take_episodes` (a run
-        that never reads them would hold every one, and the garbage collector would walk
-        them all again and again)."""
+        training. Without ``report_episodes`` no finished episode is kept for
+        :meth:`take_episodes` (a run that never reads them would hold every one, and the
+        garbage collector would walk them all again and again)."""
         self.agent, self.env, self.params, self.rng = agent, env, params, rng
         self.posterior, self.posterior_trainer = posterior, posterior_trainer
         self.goal_pool = np.asarray(goal_pool, dtype=np.int64)
