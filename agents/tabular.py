@@ -269,10 +269,11 @@ class HierarchyRunner:
         self._only_goal = np.concatenate(pools) if all(len(g) == 1 for g in pools) else None
         self._segments: list[tuple[np.ndarray, ...]] = []
         self.count_bonus = count_bonus
-        # the bonus's counts: per (copy, state, code, action), or over every code
-        q = agent.worker_q.shape
-        counted = (q[0], q[1], 1, q[3]) if shared_counts else q
+        # the bonus's counts: per (copy, state, code, action), or over every code (one slot)
+        shape = agent.worker_q.shape
+        counted = (shape[0], shape[1], 1, shape[3]) if shared_counts else shape
         self.tries = np.zeros(counted, dtype=np.int64) if count_bonus else None
+        self._shared_slot = np.zeros(n, dtype=np.int64) if shared_counts else None
         self._moves: list[tuple[np.ndarray, ...]] | None = [] if backward_sweep else None
         self._vector_steps = 0
         self.episodes: list[Episode] = []
@@ -338,8 +339,8 @@ class HierarchyRunner:
         self._choose_codes(states, first, live, eps_master, learn_master)
         values = self.agent.worker_q[self.copy, states, self.codes]
         if self.tries is not None:  # optimism for what this adaptation has not tried yet
-            shared = self.tries.shape[2] == 1  # one count for every code (or one code)
-            tried = (self.copy, states, np.zeros_like(self.codes) if shared else self.codes)
+            slot = self.codes if self._shared_slot is None else self._shared_slot
+            tried = (self.copy, states, slot)
             values = values + self.count_bonus / np.sqrt(1.0 + self.tries[tried])
         actions = epsilon_greedy(values, eps_worker, self.rng)
         if self.tries is not None:  # the moves of envs that are done this round do not count
