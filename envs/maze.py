@@ -66,6 +66,13 @@ class MazeSpec:
             raise MazeError(f"maze {name!r} has a blank line at row {blank}; remove it")
         if not rows:
             raise MazeError(f"maze {name!r} is empty: give one row per line of '#', '.', 'S', 'G'")
+        for r, line in enumerate(rows):  # before the widths: a tab makes a row look ragged
+            c = next((c for c, ch in enumerate(line) if ch not in (WALL, FREE, START, GOAL)), None)
+            if c is not None:
+                raise MazeError(
+                    f"maze {name!r} has unknown character {line[c]!r} at row {r}, column {c}; "
+                    "use '#' wall, '.' free, 'S' start, 'G' goal"
+                )
         widths = {len(r) for r in rows}
         if len(widths) > 1:
             bad = next(i for i, r in enumerate(rows) if len(r) != len(rows[0]))
@@ -84,11 +91,6 @@ class MazeSpec:
                     starts.append((r, c))
                 elif ch == GOAL:
                     goals.append((r, c))
-                elif ch != FREE:
-                    raise MazeError(
-                        f"maze {name!r} has unknown character {ch!r} at row {r}, column {c}; "
-                        "use '#' wall, '.' free, 'S' start, 'G' goal"
-                    )
         return cls(walls, tuple(starts), tuple(goals), name=name)
 
     @classmethod

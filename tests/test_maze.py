@@ -72,6 +72,7 @@ def test_every_builtin_loads():
     [
         ("###\n#.\n###", "ragged rows"),
         ("###\n#x#\n###", "unknown character 'x'"),
+        ("###\n\t#.#\n###", r"unknown character '\\t' at row 1, column 0"),  # not "ragged"
         ("###\n###", "no free cell"),
         ("#####\n#S#G#\n#####", "cannot be reached"),
     ],
