@@ -37,6 +37,14 @@ class GridConfig(TabularParams):
         low=0.0,
         high=1.0,
     )
+    codes: int = redefault(
+        TabularParams,
+        "codes",
+        TabularParams.codes,
+        help="latent codes K the master chooses from; the grid's worker sees its code, not the "
+        "goal, so with fewer codes than training goals the goals share codes and a shared "
+        "code reaches only the goals on its path",
+    )
     beta: float = redefault(
         TabularParams,
         "beta",
