@@ -7,7 +7,9 @@
 # also the same without the adaptation's backward sweep and count bonus (the previous
 # defaults, nine_rooms_no_sweep_bonus) and, also without them, ihrl and scratch adapting at
 # step size 1 (nine_rooms_adapt_lr1); the hierarchy with the bonus's counts shared by every
-# code (*_shared_counts). Run from the repository root with the venv active:
+# code (*_shared_counts); also, by the goals' distance from the start, the share solved and the
+# median stable solve (docs/results/generalize_rooms_by_distance.json, for the studies run
+# since it was added). Run from the repository root with the venv active:
 #   bash docs/results/generalize_rooms.sh            # every study
 #   bash docs/results/generalize_rooms.sh NAME...    # only these; the file keeps the others
 # IHRL_SEEDS="0" runs only these seeds (default 0 1 2 3 4); IHRL_PARALLEL=1 one seed at a
@@ -37,6 +39,7 @@ rooms36=docs/results/mazes/rooms36.txt
 study rooms36 "$rooms36" --methods ihrl ihrl_uvfa scratch
 study rooms36_shared_counts "$rooms36" "${hierarchy[@]}" --adapt-shared-counts
 # parallel invocations merge in turn
-flock /tmp/ihrl-generalize-rooms.lock \
-  python docs/results/merge_studies.py generalization "$out" docs/results/generalize_rooms.json
+flock /tmp/ihrl-generalize-rooms.lock sh -c "
+  python docs/results/merge_studies.py generalization $out docs/results/generalize_rooms.json &&
+  python docs/results/merge_studies.py by_distance $out docs/results/generalize_rooms_by_distance.json"
 rm -rf "$out"

@@ -4,13 +4,16 @@ Usage (from the repository root, the venv active; the file keeps the studies not
     python docs/results/merge_studies.py KIND OUT RESULTS.json
 OUT holds one folder per study with one run directory per seed. KIND says what a seed's run
 directory holds and what is aggregated over the seeds (median, IQM, bootstrap CI, range):
-``generalization`` (``ihrl generalize grid``: every method's summary), ``uvfa`` (the same run,
-its training and the ``ihrl_uvfa`` method), ``training`` (``ihrl train grid``: the summary).
+``generalization`` (``ihrl generalize grid``: every method's summary), ``by_distance`` (the
+same runs' per-goal rows, by the goal's distance from the start), ``uvfa`` (the same run, its
+training and the ``ihrl_uvfa`` method), ``training`` (``ihrl train grid``: the summary).
 """
 
 import json
 import sys
 from pathlib import Path
+
+import numpy as np
 
 from experiments.rundir import write_json
 from experiments.stats import aggregate
@@ -42,8 +45,10 @@ def mi_over_log_k(run: dict, kind: str = "") -> float:
 
 
 def generalization(seeds: list[Path]) -> dict:
+    """Every method's summary; with the training each seed's run did first (``train/``, absent
+    where the study adapted earlier runs with ``--run``), its win rate, MI and env steps."""
     runs = read(seeds, "generalization.json")
-    return {
+    out = {
         "n_unseen_goals": runs[0]["n_unseen_goals"],
         **{
             method: {
@@ -52,6 +57,50 @@ def generalization(seeds: list[Path]) -> dict:
             for method in runs[0]["methods"]
         },
     }
+    if all((d / "train" / "metrics.json").is_file() for d in seeds):
+        trained = read(seeds, "train/metrics.json")
+        out["training"] = {
+            "train_win_rate": aggregate([t["train_win_rate"] for t in trained]),
+            "mi_over_log_k": aggregate([mi_over_log_k(t) for t in trained]),
+            "mi_ceiling_over_log_k": aggregate([mi_over_log_k(t, "_ceiling") for t in trained]),
+            "env_steps": aggregate([t["env_steps"] for t in trained]),
+        }
+    return out
+
+
+DISTANCE_BAND = 15  # moves from the start
+
+
+def by_distance(seeds: list[Path]) -> dict:
+    """Per method and band of the goals' shortest-path distance from the start (15 moves
+    wide): how many goals, the share solved within the budget and the median stable solve
+    (an unsolved goal counts as more than the budget; None where the median goal is one)."""
+    runs = read(seeds, "generalization.json")
+    bands = sorted({g["optimal_length"] // DISTANCE_BAND for g in runs[0]["per_goal"]})
+    out: dict = {"band_moves": DISTANCE_BAND}
+    for method in runs[0]["methods"]:
+        out[method] = {}
+        for band in bands:
+            solves = [
+                [
+                    g["episodes_to_solve"]
+                    for g in r["per_goal"]
+                    if g["method"] == method and g["optimal_length"] // DISTANCE_BAND == band
+                ]
+                for r in runs
+            ]
+            medians = [np.median([np.inf if e is None else e for e in s]) for s in solves]
+            low = band * DISTANCE_BAND
+            out[method][f"{low}-{low + DISTANCE_BAND - 1}"] = {
+                "goals": len(solves[0]),
+                "solved_within_budget": aggregate(
+                    [np.mean([e is not None for e in s]) for s in solves]
+                ),
+                "median_episodes_to_solve": aggregate(
+                    [float(m) if np.isfinite(m) else None for m in medians]
+                ),
+            }
+    return out
 
 
 def uvfa(seeds: list[Path]) -> dict:
@@ -87,7 +136,12 @@ def training(seeds: list[Path]) -> dict:
     }
 
 
-KINDS = {"generalization": generalization, "uvfa": uvfa, "training": training}
+KINDS = {
+    "generalization": generalization,
+    "by_distance": by_distance,
+    "uvfa": uvfa,
+    "training": training,
+}
 
 
 def merge(kind: str, out: Path, results: Path) -> None:
