@@ -154,25 +154,24 @@ def cmd_sweep(args: argparse.Namespace) -> None:
     )
 
 
-def train_or_load(args: argparse.Namespace, out: Path):
-    """A trained grid run: ``--run DIR`` loads one, otherwise train one into OUT/train."""
+def cmd_generalize_grid(args: argparse.Namespace) -> None:
+    """Adapt ``--run DIR``, or train a run into OUT/train first; a maze without an unseen
+    goal is refused before anything is written."""
+    from experiments import generalize_grid as gg
     from experiments import train_grid
 
-    if args.run:
-        return train_grid.resume_finished(Path(args.run))
-    config = build_config(GridConfig, config_path(args.config), args)
-    training = train_grid.start(config, out / "train")
-    summary = train_grid.run(training, out / "train", progress=not args.no_progress)
-    write_artifacts(training, summary, out / "train")
-    return training
-
-
-def cmd_generalize_grid(args: argparse.Namespace) -> None:
-    from experiments import generalize_grid as gg
-
     gen = build_config(GeneralizeConfig, None, args)
-    out = prepare_out_dir(Path(args.out or "runs/generalize-grid"))  # before any training
-    training = train_or_load(args, out)
+    if args.run:
+        training = train_grid.resume_finished(Path(args.run))
+        gg.require_unseen_goals(training.spec)
+        out = prepare_out_dir(Path(args.out or "runs/generalize-grid"))
+    else:
+        config = build_config(GridConfig, config_path(args.config), args)
+        gg.require_unseen_goals(config.resolve_maze())
+        out = prepare_out_dir(Path(args.out or "runs/generalize-grid"))  # before any training
+        training = train_grid.start(config, out / "train")
+        summary = train_grid.run(training, out / "train", progress=not args.no_progress)
+        write_artifacts(training, summary, out / "train")
     result = gg.run_protocol(training, gen, out)
     print(gg.format_table(result))
     print(f"written {out / 'generalization.json'}")

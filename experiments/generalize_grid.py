@@ -18,6 +18,7 @@ import numpy as np
 from agents.params import TabularParams
 from agents.tabular import HierarchyRunner, TabularHierarchy, greedy_episodes
 from envs.grid import BatchedGridMaze
+from envs.maze import MazeSpec
 from experiments.config import ConfigError
 from experiments.rundir import prepare_out_dir, write_json
 from experiments.settings import GeneralizeConfig
@@ -25,14 +26,27 @@ from experiments.train_grid import GridTraining
 from uvfa.factorization import fit_uvfa, seeded_q, steps_to_go
 
 
-def unseen_goal_ids(training: GridTraining) -> np.ndarray:
-    spec = training.spec
-    excluded = set(training.train_goal_ids.tolist()) | {spec.index(c) for c in spec.starts}
+def unseen_goal_ids(spec: MazeSpec) -> np.ndarray:
+    """Every free cell reachable from the start that is neither a training goal (``spec``'s
+    goals) nor a start: the protocol's goals."""
+    excluded = {spec.index(c) for c in (*spec.goals, *spec.starts)}
     start = spec.index(spec.starts[0])
     return np.array(
         [i for i in range(spec.n_states) if i not in excluded and spec.distances[start, i] >= 0],
         dtype=np.int64,
     )
+
+
+def require_unseen_goals(spec: MazeSpec) -> np.ndarray:
+    """The protocol's goals; a maze without one (every reachable free cell a training goal or
+    a start) is a one-line error."""
+    unseen = unseen_goal_ids(spec)
+    if len(unseen) == 0:
+        raise ConfigError(
+            f"maze {spec.name!r} has no unseen goal: every reachable free cell is a training "
+            "goal or a start; give fewer --train-goals or a larger maze"
+        )
+    return unseen
 
 
 # --------------------------------------------------------------------- UVFA
@@ -274,9 +288,7 @@ def summarise(per_goal: list[dict], budget: int) -> dict:
 
 
 def run_protocol(training: GridTraining, gen: GeneralizeConfig, out: Path, figures=True) -> dict:
-    unseen = unseen_goal_ids(training)
-    if len(unseen) == 0:
-        raise ConfigError("no unseen goal left: every reachable free cell is a training goal")
+    unseen = require_unseen_goals(training.spec)
     predicted, uvfa_report = fit_training_uvfa(training, unseen)
     result = {
         "maze": training.spec.name,

@@ -21,6 +21,7 @@ def files(tmp_path_factory, arena_run):
     (d / "binary.txt").write_bytes(bytes(range(256)))
     (d / "ragged.txt").write_text("#####\n#S.G\n#####\n")
     (d / "walls.txt").write_text("###\n###\n")
+    (d / "no-unseen.txt").write_text("####\n#SG#\n####\n")  # every free cell: start or goal
     (d / "bad.toml").write_text("codes = [\n")
     (d / "unknown.toml").write_text("no_such_key = 1\n")
     (d / "string.toml").write_text('codes = "four"\n')
@@ -141,6 +142,7 @@ ROWS = [
     (["generalize", "grid"], ["--run", "{d}/run", "--budget", "0"], 2, "budget must be >= 1"),
     (["generalize", "grid"], ["--run", "{d}/run", "--methods", "magic"], 2, "methods"),
     (["generalize", "point-arena"], ["--run", "{d}/run"], 2, "grid run"),
+    (["generalize", "grid"], ["--maze", "{d}/no-unseen.txt", "--out", "{d}/g"], 2, "no unseen"),
     (["sweep"], ["no_such_config"], 2, "unknown config"),
     (["sweep"], ["point_arena_4goals", "--methods", "magic"], 2, "invalid choice"),
     (["reproduce"], ["--mazes", "nowhere"], 2, "unknown maze"),

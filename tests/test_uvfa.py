@@ -110,7 +110,7 @@ def test_scratch_starts_like_the_hierarchys_worker_and_scratch_zero_from_zero():
     from experiments.train_grid import GridTraining
 
     training = GridTraining(GridConfig(maze="open", worker_init=1.0, steps=10))
-    unseen = unseen_goal_ids(training)
+    unseen = unseen_goal_ids(training.spec)
     fair, params = method_agent("scratch", training, unseen, None)
     assert (fair.worker_q == 1.0).all() and params.codes == 1
     zero, params = method_agent("scratch_zero", training, unseen, None)
@@ -125,7 +125,7 @@ def test_every_method_adapts_at_the_adaptation_step_size():
     from experiments.train_grid import GridTraining
 
     training = GridTraining(GridConfig(maze="open", codes=2, steps=10, worker_lr=0.5))
-    unseen = unseen_goal_ids(training)[:1]
+    unseen = unseen_goal_ids(training.spec)[:1]
     z = np.zeros(1, dtype=np.int64)
     for method in ("scratch_zero", "ihrl"):
         agent, params = method_agent(method, training, unseen, None, worker_lr=1.0)
@@ -144,7 +144,7 @@ def test_the_adapting_master_keeps_the_first_code_that_reaches_an_unseen_goal():
     from experiments.train_grid import GridTraining
 
     training = GridTraining(GridConfig(maze="open", codes=4, steps=10))
-    unseen = unseen_goal_ids(training)[:1]
+    unseen = unseen_goal_ids(training.spec)[:1]
     start, none = training.spec.index(training.spec.starts[0]), 4
     chosen = []
     for init in (0.0, 1.0):
