@@ -244,12 +244,14 @@ class HierarchyRunner:
         backward_sweep: bool = False,
         shared_counts: bool = False,
         report_episodes: bool = True,
+        explore_beyond_experience: bool = False,
     ) -> None:
-        """``count_bonus``, ``shared_counts`` and ``backward_sweep``: the adaptation's
-        exploration and sweep (see :class:`experiments.settings.GeneralizeConfig`); off in
-        training. Without ``report_episodes`` no finished episode is kept for
-        :meth:`take_episodes` (a run that never reads them would hold every one, and the
-        garbage collector would walk them all again and again)."""
+        """``count_bonus``, ``shared_counts``, ``explore_beyond_experience`` and
+        ``backward_sweep``: the adaptation's exploration and sweep (see
+        :class:`experiments.settings.GeneralizeConfig`); off in training. Without
+        ``report_episodes`` no finished episode is kept for :meth:`take_episodes` (a run that
+        never reads them would hold every one, and the garbage collector would walk them all
+        again and again)."""
         self.agent, self.env, self.params, self.rng = agent, env, params, rng
         self.posterior, self.posterior_trainer = posterior, posterior_trainer
         self.goal_pool = np.asarray(goal_pool, dtype=np.int64)
@@ -274,6 +276,12 @@ class HierarchyRunner:
         counted = (shape[0], shape[1], 1, shape[3]) if shared_counts else shape
         self.tries = np.zeros(counted, dtype=np.int64) if count_bonus else None
         self._shared_slot = np.zeros(n, dtype=np.int64) if shared_counts else None
+        # where each code's worker acted before this run (its training), and which episodes
+        # have reached a state beyond it: only those get the bonus
+        self._experienced = (
+            agent.worker_visits.sum(axis=-1) > 0 if explore_beyond_experience else None
+        )
+        self._beyond = np.zeros(n, dtype=bool)
         self._moves: list[tuple[np.ndarray, ...]] | None = [] if backward_sweep else None
         self._vector_steps = 0
         self.episodes: list[Episode] = []
@@ -341,7 +349,12 @@ class HierarchyRunner:
         if self.tries is not None:  # optimism for what this adaptation has not tried yet
             slot = self.codes if self._shared_slot is None else self._shared_slot
             tried = (self.copy, states, slot)
-            values = values + self.count_bonus / np.sqrt(1.0 + self.tries[tried])
+            bonus = self.count_bonus / np.sqrt(1.0 + self.tries[tried])
+            if self._experienced is not None:  # the code carries the episode where it knows
+                self._beyond &= ~first
+                self._beyond |= ~self._experienced[self.copy, states, self.codes]
+                bonus = np.where(self._beyond[:, None], bonus, 0.0)
+            values = values + bonus
         actions = epsilon_greedy(values, eps_worker, self.rng)
         if self.tries is not None:  # the moves of envs that are done this round do not count
             np.add.at(self.tries, tuple(v[live] for v in (*tried, actions)), 1)

@@ -189,6 +189,7 @@ def adapt(
         count_bonus=gen.adapt_count_bonus,
         backward_sweep=gen.adapt_backward_sweep,
         shared_counts=gen.adapt_shared_counts,
+        explore_beyond_experience=gen.adapt_explore_beyond_experience,
         report_episodes=False,  # the greedy evaluations measure the adaptation
     )
     start = spec.index(spec.starts[0])

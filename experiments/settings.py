@@ -319,6 +319,14 @@ class GeneralizeConfig:
         "a code does not try again what another code's episode has tried (the hierarchy; a "
         "flat learner has one code); measured in the README on mazes of 25 and 36 rooms",
     )
+    adapt_explore_beyond_experience: bool = param(
+        False,
+        "the count bonus starts in an episode once it reaches a state where its code's "
+        "worker never acted before adapting (its old goal, a cell off its paths) and stays on "
+        "to the episode's end: a trained code first carries the episode as far as it knows "
+        "the way, then explores from there (a flat learner knows no state: the bonus as "
+        "without it); measured in the README on mazes of 25 and 36 rooms",
+    )
     methods: list[GridMethod] = param(list(GRID_METHODS), "methods to compare")
     zero_shot_draws: int = param(
         20, "greedy evaluations before adapting, over which zero-shot success is averaged", low=1
