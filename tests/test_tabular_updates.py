@@ -381,3 +381,43 @@ def test_shared_counts_let_a_code_skip_what_another_code_has_tried(shared):
         taken.append(int(np.argmax(counts - before)))
     assert taken == ([1, 2] if shared else [1, 1])
     assert runner.tries.shape[2] == (1 if shared else 2)
+
+
+@pytest.mark.parametrize("beyond", [False, True])
+def test_exploring_beyond_experience_follows_the_code_until_it_knows_no_more(beyond):
+    """A corridor whose first three cells the code's worker acted in before adapting, every
+    value "right" 0.5 and "left" 0.49. Episode 1 walks right to the goal either way (every
+    move untried). In episode 2 the plain bonus turns back at once (right tried: 0.5 + 0.3 /
+    sqrt(2) < 0.49 + 0.3); beyond experience the code walks right where it knows the way,
+    without the bonus, and from the first cell it never acted in the bonus stays on, back
+    over the known cells too."""
+    spec = MazeSpec.from_text("#########\n#S.....G#\n#########")
+    agent = TabularHierarchy(spec.n_states, spec.n_states, 4, 1, 0.0, 0.0)
+    agent.worker_q[0, :, 0] = [0.0, 0.0, 0.49, 0.5]  # up, down, left, right
+    agent.worker_visits[0, :3, 0, 3] = 5  # its experience: cells 0-2
+    env = BatchedGridMaze(spec, 1, max_episode_steps=6)
+    params = TabularParams(codes=1, beta=0.0, gamma=0.9)
+    goal = [spec.index(spec.goals[0])]
+    runner = HierarchyRunner(
+        agent,
+        env,
+        params,
+        None,
+        np.random.default_rng(0),
+        goal,
+        record=True,
+        count_bonus=0.3,
+        explore_beyond_experience=beyond,
+    )
+    walks = []
+    for _ in range(2):
+        while not runner.step(0.0, 0.0, learn_worker=False, learn_master=False)[0]:
+            pass
+        (episode,) = runner.take_episodes()
+        walks.append(episode.actions)
+    right, left = 3, 2
+    assert walks[0] == [right] * 6
+    if beyond:
+        assert walks[1] == [right, right, right, left, left, left]
+    else:
+        assert walks[1][0] == left
