@@ -161,6 +161,15 @@ def epsilon_greedy(values: np.ndarray, epsilon: float, rng: np.random.Generator)
     return np.where(explore, rng.integers(k, size=n), best)
 
 
+def least_tried_first(values: np.ndarray, tries: np.ndarray) -> np.ndarray:
+    """``values`` (n, K) with only each row's least tried (``tries``) of its highest values
+    left highest, the others at -inf: among codes no value tells apart, a systematic search
+    takes one not tried yet instead of drawing again at random."""
+    best = values == values.max(axis=1, keepdims=True)
+    fewest = np.where(best, tries, np.iinfo(np.int64).max).min(axis=1, keepdims=True)
+    return np.where(best & (tries == fewest), values, -np.inf)
+
+
 def visited_states(spec, ep: Episode) -> list[int]:
     """Every state of the episode in order, including the one its last move led to."""
     return [*ep.states, int(spec.transitions[ep.states[-1], ep.actions[-1]])]
@@ -245,9 +254,10 @@ class HierarchyRunner:
         shared_counts: bool = False,
         report_episodes: bool = True,
         explore_beyond_experience: bool = False,
+        least_tried_codes: bool = False,
     ) -> None:
-        """``count_bonus``, ``shared_counts``, ``explore_beyond_experience`` and
-        ``backward_sweep``: the adaptation's exploration and sweep (see
+        """``count_bonus``, ``shared_counts``, ``explore_beyond_experience``,
+        ``least_tried_codes`` and ``backward_sweep``: the adaptation's exploration and sweep (see
         :class:`experiments.settings.GeneralizeConfig`); off in training. Without
         ``report_episodes`` no finished episode is kept for :meth:`take_episodes` (a run that
         never reads them would hold every one, and the garbage collector would walk them all
@@ -282,6 +292,8 @@ class HierarchyRunner:
             agent.worker_visits.sum(axis=-1) > 0 if explore_beyond_experience else None
         )
         self._beyond = np.zeros(n, dtype=bool)
+        # each copy's episodes so far under each code, for a master that tries the least tried
+        self.code_tries = np.zeros((copies, params.codes), np.int64) if least_tried_codes else None
         self._moves: list[tuple[np.ndarray, ...]] | None = [] if backward_sweep else None
         self._vector_steps = 0
         self.episodes: list[Episode] = []
@@ -411,7 +423,13 @@ class HierarchyRunner:
                 own = idx[~balanced]
                 goals = self.env.goals[own]
                 q = self.agent.master_values(self.copy[own], states[own], goals, held[~balanced])
+                if self.code_tries is not None:  # an episode's first choice
+                    fresh = first[own]
+                    q[fresh] = least_tried_first(q[fresh], self.code_tries[self.copy[own[fresh]]])
                 self.codes[own] = epsilon_greedy(q, eps_master, self.rng)
+            if self.code_tries is not None:
+                chosen = idx[first[idx] & live[idx]]
+                np.add.at(self.code_tries, (self.copy[chosen], self.codes[chosen]), 1)
             seg = self.seg
             seg.start[idx], seg.code[idx], seg.held[idx] = states[idx], self.codes[idx], held
             seg.ret[idx], seg.steps[idx] = 0.0, 0
@@ -432,7 +450,10 @@ class HierarchyRunner:
             # (the generalisation protocol) each group's best code, in one batch, with the
             # tie noise the loop below would draw, in the same order
             q = self.agent.master_values(cps, states, self._only_goal[cps], hs)
-            codes = (q + 1e-9 * self.rng.random(q.shape)).argmax(axis=1)[which]
+            noise = self.rng.random(q.shape)
+            if self.code_tries is not None:
+                q = least_tried_first(q, self.code_tries[cps])
+            codes = (q + 1e-9 * noise).argmax(axis=1)[which]
         else:
             codes = np.empty(len(idx), dtype=np.int64)
             groups = zip(cps.tolist(), states.tolist(), hs.tolist(), strict=True)

@@ -190,6 +190,7 @@ def adapt(
         backward_sweep=gen.adapt_backward_sweep,
         shared_counts=gen.adapt_shared_counts,
         explore_beyond_experience=gen.adapt_explore_beyond_experience,
+        least_tried_codes=gen.adapt_master_least_tried,
         report_episodes=False,  # the greedy evaluations measure the adaptation
     )
     start = spec.index(spec.starts[0])

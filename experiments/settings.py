@@ -327,6 +327,14 @@ class GeneralizeConfig:
         "the way, then explores from there (a flat learner knows no state: the bonus as "
         "without it); measured in the README on mazes of 25 and 36 rooms",
     )
+    adapt_master_least_tried: bool = param(
+        False,
+        "among the codes of equal value for an unseen goal (none has reached it yet), the "
+        "hierarchy's master takes the one this adaptation has tried least, ties at random: "
+        "every code is tried once before any twice, where random draws repeat some and leave "
+        "others untried (a flat learner has one code); measured in the README on mazes of 25 "
+        "and 36 rooms",
+    )
     methods: list[GridMethod] = param(list(GRID_METHODS), "methods to compare")
     zero_shot_draws: int = param(
         20, "greedy evaluations before adapting, over which zero-shot success is averaged", low=1

@@ -421,3 +421,33 @@ def test_exploring_beyond_experience_follows_the_code_until_it_knows_no_more(bey
         assert walks[1] == [right, right, right, left, left, left]
     else:
         assert walks[1][0] == left
+
+
+@pytest.mark.parametrize("least_tried", [False, True])
+def test_a_least_tried_master_tries_every_code_once_before_any_twice(least_tried):
+    """An unseen goal's codes all at value 0: the least-tried master takes each of the 4
+    codes once in 4 one-step episodes and each twice in 8, where random draws (seed 0) take
+    one code 4 times in 8 and two codes once; once a code is worth more, it is taken whatever
+    its count."""
+    spec = MazeSpec.from_text(OPEN)
+    start, goal = spec.index(spec.starts[0]), spec.index(spec.goals[0])
+    agent = TabularHierarchy(spec.n_states, spec.n_states, 4, 4, 0.0, 0.0)
+    env = BatchedGridMaze(spec, 1, max_episode_steps=1)
+    params = TabularParams(codes=4, beta=0.0, gamma=0.9)
+    runner = HierarchyRunner(
+        agent, env, params, None, np.random.default_rng(0), [goal], least_tried_codes=least_tried
+    )
+    chosen = []
+    for _ in range(8):
+        runner.step(0.0, 0.0, learn_worker=False, learn_master=False)
+        chosen.append(int(runner.codes[0]))
+    if least_tried:
+        assert sorted(chosen[:4]) == [0, 1, 2, 3] and sorted(chosen[4:]) == [0, 1, 2, 3]
+        assert runner.code_tries.tolist() == [[2, 2, 2, 2]]
+        agent.master_q[0, start, goal, 4, 1] = 0.1  # code 1 has reached the goal
+        for _ in range(3):
+            runner.step(0.0, 0.0, learn_worker=False, learn_master=False)
+            assert runner.codes[0] == 1
+    else:
+        assert sorted(np.bincount(chosen, minlength=4).tolist()) == [1, 1, 2, 4]
+        assert runner.code_tries is None
