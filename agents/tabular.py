@@ -255,14 +255,18 @@ class HierarchyRunner:
         report_episodes: bool = True,
         explore_beyond_experience: bool = False,
         least_tried_codes: bool = False,
+        draw_rng: np.random.Generator | None = None,
     ) -> None:
         """``count_bonus``, ``shared_counts``, ``explore_beyond_experience``,
         ``least_tried_codes`` and ``backward_sweep``: the adaptation's exploration and sweep (see
         :class:`experiments.settings.GeneralizeConfig`); off in training. Without
         ``report_episodes`` no finished episode is kept for :meth:`take_episodes` (a run that
         never reads them would hold every one, and the garbage collector would walk them all
-        again and again)."""
+        again and again). ``draw_rng``: the tie-breaks of the master's choices for envs that
+        repeat another env's (copy, state), so repeated greedy draws of one goal choose their
+        codes independently (default: ``rng``)."""
         self.agent, self.env, self.params, self.rng = agent, env, params, rng
+        self.draw_rng = rng if draw_rng is None else draw_rng
         self.posterior, self.posterior_trainer = posterior, posterior_trainer
         self.goal_pool = np.asarray(goal_pool, dtype=np.int64)
         n = env.n
@@ -454,6 +458,13 @@ class HierarchyRunner:
             if self.code_tries is not None:
                 q = least_tried_first(q, self.code_tries[cps])
             codes = (q + 1e-9 * noise).argmax(axis=1)[which]
+            if len(which) > len(q):  # several envs of one copy decide at one state (repeated
+                # greedy draws): each breaks the ties on its own; the first of each group
+                # keeps what a lone env would draw, the others draw from ``draw_rng``
+                _, first_of_group = np.unique(which, return_index=True)
+                again = np.setdiff1d(np.arange(len(which)), first_of_group)
+                own = self.draw_rng.random((len(again), q.shape[1]))
+                codes[again] = (q[which[again]] + 1e-9 * own).argmax(axis=1)
         else:
             codes = np.empty(len(idx), dtype=np.int64)
             groups = zip(cps.tolist(), states.tolist(), hs.tolist(), strict=True)
@@ -540,6 +551,7 @@ def greedy_episodes(
         copy_of_env=copy_of_env,
         record=record,
         starts=starts,
+        draw_rng=np.random.default_rng([seed, 1]),  # a goal's repeated draws: their own codes
     )
     finished: dict[int, Episode] = {}
     pending = np.ones(len(goals), dtype=bool)  # an env that is done moves on, unreported

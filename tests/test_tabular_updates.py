@@ -451,3 +451,26 @@ def test_a_least_tried_master_tries_every_code_once_before_any_twice(least_tried
     else:
         assert sorted(np.bincount(chosen, minlength=4).tolist()) == [1, 1, 2, 4]
         assert runner.code_tries is None
+
+
+def test_repeated_greedy_draws_of_a_goal_choose_their_codes_independently():
+    """Zero-shot is averaged over 20 greedy draws per goal: with every code of the goal at
+    the same value, the draws must not share one code (they did: envs of one copy at one
+    state were one decision). The first draw keeps what a lone draw with the seed chooses."""
+    from agents.tabular import greedy_episodes
+
+    spec = MazeSpec.from_text(OPEN)
+    goal = spec.index(spec.goals[0])
+    agent = TabularHierarchy(spec.n_states, 1, 4, 4, 0.0, 1.0)
+    agent.goal_slot = np.zeros(spec.n_states, dtype=np.int64)  # one goal's copy
+    params = TabularParams(codes=4, beta=0.0, gamma=0.9)
+
+    def first_codes(draws: int) -> list[int]:
+        episodes = greedy_episodes(
+            agent, spec, np.full(draws, goal), params, None, 3, copy_of_env=np.zeros(draws, int)
+        )
+        return [ep.codes[0] for ep in episodes]
+
+    codes = first_codes(40)
+    assert sorted(set(codes)) == [0, 1, 2, 3]
+    assert codes[0] == first_codes(1)[0]
