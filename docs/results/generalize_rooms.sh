@@ -7,7 +7,9 @@
 # also the same without the adaptation's backward sweep and count bonus (the previous
 # defaults, nine_rooms_no_sweep_bonus) and, also without them, ihrl and scratch adapting at
 # step size 1 (nine_rooms_adapt_lr1); the hierarchy with the bonus's counts shared by every
-# code (*_shared_counts); also, by the goals' distance from the start, the share solved and the
+# code (*_shared_counts); the hierarchy exploring only beyond its codes' experience
+# (*_beyond_experience), and with a master that tries the least tried code first
+# (*_beyond_least_tried); also, by the goals' distance from the start, the share solved and the
 # median stable solve (docs/results/generalize_rooms_by_distance.json, for the studies run
 # since it was added). Run from the repository root with the venv active:
 #   bash docs/results/generalize_rooms.sh            # every study
@@ -38,6 +40,12 @@ study sixteen_rooms_shared_counts sixteen_rooms "${hierarchy[@]}" --adapt-shared
 rooms36=docs/results/mazes/rooms36.txt
 study rooms36 "$rooms36" --methods ihrl ihrl_uvfa scratch
 study rooms36_shared_counts "$rooms36" "${hierarchy[@]}" --adapt-shared-counts
+beyond=(--adapt-explore-beyond-experience)
+study sixteen_rooms_beyond_experience sixteen_rooms "${hierarchy[@]}" "${beyond[@]}"
+study sixteen_rooms_beyond_least_tried sixteen_rooms "${hierarchy[@]}" "${beyond[@]}" \
+  --adapt-master-least-tried
+study rooms36_beyond_least_tried "$rooms36" "${hierarchy[@]}" "${beyond[@]}" \
+  --adapt-master-least-tried
 # parallel invocations merge in turn
 flock /tmp/ihrl-generalize-rooms.lock sh -c "
   python docs/results/merge_studies.py generalization $out docs/results/generalize_rooms.json &&
