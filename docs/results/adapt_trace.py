@@ -8,8 +8,9 @@ alone gets the protocol's copy and defaults (budget, ε, count bonus, sweep), on
 default and once with ``--adapt-explore-beyond-experience``; per episode the code the master
 chose, whether it reached the goal, how close it came (BFS moves from the cells it acted in:
 1 where it arrived) and how many of its steps were within 2 moves of the training goal
-nearest the unseen one (the region its code should carry it to). The 36 rooms' trace in the README: the seed-0 run of ``ihrl generalize grid
---maze docs/results/mazes/rooms36.txt --codes 8 --budget 300 --seed 0``, goal 1,23.
+nearest the unseen one (the region its code should carry it to). The 36 rooms' trace in the
+README: the seed-0 run of ``ihrl generalize grid --maze docs/results/mazes/rooms36.txt
+--codes 8 --budget 300 --seed 0``, goal 1,23.
 """
 
 from __future__ import annotations
