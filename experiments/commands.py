@@ -230,7 +230,10 @@ def add_engine_args(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--engine", choices=["ray", "serial"], default="ray", help="Ray Tune, or one by one here"
     )
-    parser.add_argument("--address", help="an existing Ray cluster (default: start one here)")
+    parser.add_argument(
+        "--address",
+        help="an existing Ray cluster (default: start one here, even beside another study's Ray)",
+    )
     parser.add_argument("--cpus-per-trial", type=float, default=1.0, help="CPUs per trial")
     parser.add_argument("--gpus-per-trial", type=float, default=0.0, help="GPUs per trial")
     parser.add_argument(

@@ -73,7 +73,7 @@ def run_trials(
 
 @contextmanager
 def ray_session(engine: Engine):
-    """Ray started (or joined at ``engine.address``) for one study; yields ``ray.tune``."""
+    """Ray started for one study (or joined at ``engine.address``); yields ``ray.tune``."""
     # the runs write their own metrics, TensorBoard events and checkpoints: Tune's per-trial
     # CSV / JSON / TensorBoard copies would only cost time
     os.environ.setdefault("TUNE_DISABLE_AUTO_CALLBACK_LOGGERS", "1")
@@ -89,8 +89,10 @@ def ray_session(engine: Engine):
         raise ConfigError(
             "Ray is not installed: pip install 'ihrl[sweep]', or --engine serial"
         ) from None
+    # "local": a Ray of its own even where another study's Ray already runs on this machine
+    # (without an address ray.init joins the latest one, and then refuses num_cpus)
     ray.init(
-        address=engine.address,
+        address=engine.address or "local",
         num_cpus=None if engine.address else os.cpu_count(),
         include_dashboard=False,
         log_to_driver=False,

@@ -39,6 +39,9 @@ def tiny_grid_config(tmp_path: Path) -> Path:
 
 
 def test_a_sweep_through_address_on_a_two_node_cluster_gives_the_serial_rows(tmp_path):
+    """Through ``--address`` on a running cluster, and beside it without one: a study that
+    names no address starts a Ray of its own (it used to join the cluster already running on
+    the machine, and stop with an internal error)."""
     from ray.cluster_utils import Cluster
 
     from experiments.cli import main
@@ -49,17 +52,19 @@ def test_a_sweep_through_address_on_a_two_node_cluster_gives_the_serial_rows(tmp
     cluster.add_node(num_cpus=1)
     try:
         assert main([*sweep, "--address", cluster.address, "--out", str(tmp_path / "ray")]) == 0
+        assert main([*sweep, "--out", str(tmp_path / "beside")]) == 0
     finally:
         cluster.shutdown()
     assert main([*sweep, "--engine", "serial", "--out", str(tmp_path / "serial")]) == 0
-    ray_rows, serial_rows = (
+    ray_rows, beside_rows, serial_rows = (
         json.loads((tmp_path / name / "summary.json").read_text())["rows"]
-        for name in ("ray", "serial")
+        for name in ("ray", "beside", "serial")
     )
-    strip = [{k: v for k, v in r["summary"].items() if k != "wall_clock_s"} for r in ray_rows]
-    assert strip == [
-        {k: v for k, v in r["summary"].items() if k != "wall_clock_s"} for r in serial_rows
-    ]
+
+    def without_clock(rows: list[dict]) -> list[dict]:
+        return [{k: v for k, v in r["summary"].items() if k != "wall_clock_s"} for r in rows]
+
+    assert without_clock(ray_rows) == without_clock(serial_rows) == without_clock(beside_rows)
     assert (tmp_path / "ray" / "corridor" / "seed1" / "metrics.json").is_file()
     assert (tmp_path / "ray" / "learning_curves.png").is_file()  # IQM and bootstrap band
 
