@@ -340,6 +340,17 @@ class GeneralizeConfig:
         20, "greedy evaluations before adapting, over which zero-shot success is averaged", low=1
     )
 
+    def validate(self) -> None:
+        for flag, on in (
+            ("--adapt-shared-counts", self.adapt_shared_counts),
+            ("--adapt-explore-beyond-experience", self.adapt_explore_beyond_experience),
+        ):
+            if on and self.adapt_count_bonus == 0:
+                raise ConfigError(
+                    f"{flag} shapes the count bonus, which --adapt-count-bonus 0 turns off: "
+                    "give a bonus above 0 or drop the flag"
+                )
+
 
 @dataclass
 class AdaptConfig:

@@ -141,6 +141,12 @@ ROWS = [
     (["generalize", "grid"], ["--run", "{d}/own-folder"], 2, "not an ihrl run"),
     (["generalize", "grid"], ["--run", "{d}/run", "--budget", "0"], 2, "budget must be >= 1"),
     (["generalize", "grid"], ["--run", "{d}/run", "--methods", "magic"], 2, "methods"),
+    (
+        ["generalize", "grid"],
+        ["--run", "{d}/run", "--adapt-explore-beyond-experience", "--adapt-count-bonus", "0"],
+        2,
+        "shapes the count bonus",
+    ),
     (["generalize", "point-arena"], ["--run", "{d}/run"], 2, "grid run"),
     (["generalize", "grid"], ["--maze", "{d}/no-unseen.txt", "--out", "{d}/g"], 2, "no unseen"),
     (["sweep"], ["no_such_config"], 2, "unknown config"),
