@@ -175,24 +175,7 @@ def adapt(
     agent, params = method_agent(
         method, training, unseen, predicted, gen.adapt_master_init, gen.adapt_lr
     )
-    copies = np.arange(len(unseen))
-    env = BatchedGridMaze(spec, len(unseen), limit, seed=config.seed)
-    rng = np.random.default_rng(config.seed)
-    runner = HierarchyRunner(
-        agent,
-        env,
-        params,
-        None,
-        rng,
-        goal_pool=unseen,
-        copy_of_env=copies,
-        count_bonus=gen.adapt_count_bonus,
-        backward_sweep=gen.adapt_backward_sweep,
-        shared_counts=gen.adapt_shared_counts,
-        explore_beyond_experience=gen.adapt_explore_beyond_experience,
-        least_tried_codes=gen.adapt_master_least_tried,
-        report_episodes=False,  # the greedy evaluations measure the adaptation
-    )
+    runner = adaptation_runner(training, agent, params, unseen, gen)
     start = spec.index(spec.starts[0])
     optimal = spec.distances[start, unseen]
 
@@ -207,15 +190,7 @@ def adapt(
     win_curve, path_curve = [], []
     for episode in range(gen.budget + 1):
         if episode > 0:  # one adaptation episode for every goal
-            runner.reset_all()
-            active = np.ones(len(unseen), dtype=bool)
-            while active.any():
-                done = runner.step(
-                    0.0, gen.adapt_eps, learn_worker=method != "mlsh_warmup", active=active
-                )
-                active &= ~done
-            runner.sweep_backward()
-            runner.update_master()
+            adaptation_episode(runner, gen, learn_worker=method != "mlsh_warmup")
             (success[episode],), (lengths,) = evaluate(config.seed + episode)
         ok = success[episode]
         win_curve.append(float(ok.mean()))
@@ -235,6 +210,48 @@ def adapt(
         for j, g in enumerate(unseen)
     ]
     return per_goal, {"win_rate": win_curve, "median_path_ratio": path_curve}
+
+
+def adaptation_runner(
+    training: GridTraining,
+    agent: TabularHierarchy,
+    params: TabularParams,
+    unseen: np.ndarray,
+    gen: GeneralizeConfig,
+    record: bool = False,
+) -> HierarchyRunner:
+    """The protocol's learner: one env per unseen goal on its own copy, with the
+    adaptation's exploration and sweep. Only a ``record``-ing runner keeps its finished
+    episodes (the protocol reads the greedy evaluations instead)."""
+    spec, config = training.spec, training.config
+    env = BatchedGridMaze(spec, len(unseen), config.time_limit(spec), seed=config.seed)
+    return HierarchyRunner(
+        agent,
+        env,
+        params,
+        None,
+        np.random.default_rng(config.seed),
+        goal_pool=unseen,
+        copy_of_env=np.arange(len(unseen)),
+        record=record,
+        count_bonus=gen.adapt_count_bonus,
+        backward_sweep=gen.adapt_backward_sweep,
+        shared_counts=gen.adapt_shared_counts,
+        explore_beyond_experience=gen.adapt_explore_beyond_experience,
+        least_tried_codes=gen.adapt_master_least_tried,
+        report_episodes=record,
+    )
+
+
+def adaptation_episode(runner: HierarchyRunner, gen: GeneralizeConfig, learn_worker=True) -> None:
+    """One adaptation episode for every goal (an env that ends early moves on unlearned),
+    then the backward sweep and the master's update."""
+    active = np.ones(runner.env.n, dtype=bool)
+    runner.reset_all()
+    while active.any():
+        active &= ~runner.step(0.0, gen.adapt_eps, learn_worker=learn_worker, active=active)
+    runner.sweep_backward()
+    runner.update_master()
 
 
 def greedy_outcomes(agent, spec, unseen, params, limit: int, seed: int, draws: int = 1):

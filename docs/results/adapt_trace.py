@@ -21,8 +21,6 @@ from pathlib import Path
 
 import numpy as np
 
-from agents.tabular import HierarchyRunner
-from envs.grid import BatchedGridMaze
 from experiments import generalize_grid, train_grid
 from experiments.rundir import write_json
 from experiments.settings import GeneralizeConfig
@@ -31,32 +29,14 @@ OUT = Path("docs/results/adapt_trace.json")
 
 
 def trace(training, goal: int, near: int, episodes: int, beyond: bool) -> list[dict]:
-    spec, config = training.spec, training.config
+    spec = training.spec
     gen = GeneralizeConfig(adapt_explore_beyond_experience=beyond)
     unseen = np.array([goal])
     agent, params = generalize_grid.method_agent("ihrl", training, unseen, None)
-    env = BatchedGridMaze(spec, 1, config.time_limit(spec), seed=config.seed)
-    runner = HierarchyRunner(
-        agent,
-        env,
-        params,
-        None,
-        np.random.default_rng(config.seed),
-        goal_pool=unseen,
-        copy_of_env=np.arange(1),
-        record=True,
-        count_bonus=gen.adapt_count_bonus,
-        backward_sweep=gen.adapt_backward_sweep,
-        explore_beyond_experience=beyond,
-    )
+    runner = generalize_grid.adaptation_runner(training, agent, params, unseen, gen, record=True)
     rows = []
     for _ in range(episodes):
-        runner.reset_all()
-        active = np.ones(1, dtype=bool)
-        while active.any():
-            active &= ~runner.step(0.0, gen.adapt_eps, active=active)
-        runner.sweep_backward()
-        runner.update_master()
+        generalize_grid.adaptation_episode(runner, gen)
         (ep,) = runner.take_episodes()
         rows.append(
             {
