@@ -71,7 +71,7 @@ class PosteriorTrainer:
         rng: np.random.Generator,
     ) -> None:
         self.posterior = posterior
-        self.optimizer = torch.optim.Adam(posterior.parameters(), lr=lr)
+        self.optimizer = torch.optim.Adam(posterior.parameters(), lr=lr, foreach=True)
         self.tokens = np.zeros((capacity, posterior.window), dtype=np.int64)
         self.codes = np.zeros(capacity, dtype=np.int64)
         self.capacity, self.batch_size, self.rng = capacity, batch_size, rng

@@ -65,13 +65,29 @@ class TabularHierarchy:
         return self.master_q[cp, s, self.goal_slot[g], held]
 
     def worker_update(
-        self, cp, s, c, a, reward, s_next, terminated, gamma: float, lr: float
+        self,
+        cp,
+        s,
+        c,
+        a,
+        reward,
+        s_next,
+        terminated,
+        gamma: float,
+        lr: float,
+        one_per_copy: bool = False,
     ) -> None:
         """One Q-learning step per transition (copy, state, code, action) -> next state, in
         batch order: a transition repeating an earlier one's entry waits for the next round,
-        so every transition counts (a fancy-index write keeps one per entry)."""
+        so every transition counts (a fancy-index write keeps one per entry).
+        ``one_per_copy``: the caller knows every transition has its own copy, so no entry
+        repeats (the check is skipped)."""
         q = self.worker_q
-        rounds = sequential_rounds(np.ravel_multi_index((cp, s, c, a), q.shape))
+        rounds = (
+            [slice(None)]
+            if one_per_copy
+            else sequential_rounds(np.ravel_multi_index((cp, s, c, a), q.shape))
+        )
         for i in rounds:
             boot = q[cp[i], s_next[i], c[i]].max(axis=1) * (1.0 - terminated[i])
             target = reward[i] + gamma * boot
@@ -82,14 +98,22 @@ class TabularHierarchy:
         else:
             np.add.at(self.worker_visits, (cp, s, c, a), 1)
 
-    def master_update(self, segments: tuple, lr: float, gamma: float) -> None:
+    def master_update(
+        self, segments: tuple, lr: float, gamma: float, one_per_copy: bool = False
+    ) -> None:
         """One SMDP Q-learning step per closed segment ``(cp, s0, g, h, c, ret, k, s1, term)``:
         code c, chosen at s0 for goal g while following h, ran k steps to s1 (``term``: the
         episode ended there, nothing to bootstrap) and earned discounted return ``ret``; at
-        s1 the code being followed is c. Repeated entries are applied in turn, as above."""
+        s1 the code being followed is c. Repeated entries are applied in turn, as above
+        (``one_per_copy`` as there)."""
         cp, s0, g, h, c, ret, k, s1, term = segments
         q, slot = self.master_q, self.goal_slot[g]
-        for i in sequential_rounds(np.ravel_multi_index((cp, s0, slot, h, c), q.shape)):
+        rounds = (
+            [slice(None)]
+            if one_per_copy
+            else sequential_rounds(np.ravel_multi_index((cp, s0, slot, h, c), q.shape))
+        )
+        for i in rounds:
             boot = q[cp[i], s1[i], slot[i], c[i]].max(axis=1)
             target = smdp_target(ret[i], k[i], boot, term[i], gamma)
             entry = (cp[i], s0[i], slot[i], h[i], c[i])
@@ -208,10 +232,16 @@ class RunningEpisodes:
         """End the episodes of envs ``idx``; the ones in ``keep`` are returned as episodes."""
         kept = idx[keep[idx]]
         columns = (kept, goals[kept], terminated[kept], self.t[kept], self.terms[kept])
-        episodes = [
-            Episode(env=i, goal=g, success=ok, length=t, returns=dict(zip(TERMS, r, strict=True)))
-            for i, g, ok, t, r in zip(*(c.tolist() for c in columns), strict=True)
-        ]
+        episodes = (
+            [
+                Episode(
+                    env=i, goal=g, success=ok, length=t, returns=dict(zip(TERMS, r, strict=True))
+                )
+                for i, g, ok, t, r in zip(*(c.tolist() for c in columns), strict=True)
+            ]
+            if len(kept)
+            else []
+        )
         if self.record:
             for ep in episodes:
                 states, actions, codes, *rewards = zip(*self.traces[ep.env], strict=True)
@@ -283,6 +313,9 @@ class HierarchyRunner:
         self._copy_goals = pools
         # each copy's only goal (the generalisation protocol), or None
         self._only_goal = np.concatenate(pools) if all(len(g) == 1 for g in pools) else None
+        # one env per copy, in copy order (the protocol's adaptation): every set of decisions
+        # is its own groups, in order, and no two envs share a table entry
+        self._own_copies = increasing(self.copy)
         self._segments: list[tuple[np.ndarray, ...]] = []
         self.count_bonus = count_bonus
         # the bonus's counts: per (copy, state, code, action), or over every code (one slot)
@@ -357,7 +390,7 @@ class HierarchyRunner:
         """
         env, run = self.env, self.running
         first = run.t == 0
-        states, goals = env.states.copy(), env.goals.copy()
+        states = env.states.copy()
         live = np.ones(env.n, dtype=bool) if active is None else active
         previous = self.codes.copy()
         self._choose_codes(states, first, live, eps_master, learn_master)
@@ -373,20 +406,25 @@ class HierarchyRunner:
             values = values + bonus
         actions = epsilon_greedy(values, eps_worker, self.rng)
         if self.tries is not None:  # the moves of envs that are done this round do not count
-            np.add.at(self.tries, tuple(v[live] for v in (*tried, actions)), 1)
+            if self._own_copies:  # no two envs share an entry: a plain write counts each
+                self.tries[(*tried, actions)] += live
+            else:
+                np.add.at(self.tries, tuple(v[live] for v in (*tried, actions)), 1)
         nxt, r_env, terminated, truncated = env.step(actions)
         self.agent.seen_next[states, actions] = nxt
         run.push_window(states, actions)
         terms = self._reward_terms(r_env, previous, self.codes, first)
         if learn_worker:
-            i = np.flatnonzero(live)
-            moved = (self.copy, states, self.codes, actions, terms.total, nxt, terminated)
-            moved = tuple(v[i] for v in moved)
+            moved = (self.copy, states, self.codes.copy(), actions, terms.total, nxt, terminated)
+            if not live.all():
+                i = np.flatnonzero(live)
+                moved = tuple(v[i] for v in moved)
             lr = self.params.worker_lr if worker_lr is None else worker_lr
-            self.agent.worker_update(*moved, self.params.gamma, lr)
+            self.agent.worker_update(*moved, self.params.gamma, lr, self._own_copies)
             if self._moves is not None:
                 self._moves.append((*moved, lr))
-        self.seg.add(terms.master, self.params.gamma)
+        if learn_master:
+            self.seg.add(terms.master, self.params.gamma)
         run.add(states, actions, self.codes, terms)
         done = terminated | truncated
         if done.any():
@@ -397,7 +435,7 @@ class HierarchyRunner:
                 self._close_segments(done & live, nxt, terminal=ended)
             idx = np.flatnonzero(done)
             reported = live if self.report_episodes else np.zeros_like(live)
-            self.episodes += run.finish(idx, goals, terminated, keep=reported)
+            self.episodes += run.finish(idx, env.goals, terminated, keep=reported)
             if resample_goals and len(self.goal_pool) != env.n:
                 env.goals[idx] = self._draw_goals(len(idx))
         self._vector_steps += 1
@@ -409,13 +447,13 @@ class HierarchyRunner:
         """At a decision point (an episode's first step, and every m steps in re-select mode)
         close the running segment and let the master pick the next code."""
         p = self.params
-        boundary = first | (
-            (self.running.t % p.reselect_every == 0) if p.code_mode == "reselect" else first
-        )
-        if learn_master and (boundary & ~first & live).any():
-            self._close_segments(boundary & ~first & live, states, np.zeros_like(first))
-        if boundary.any():
-            idx = np.flatnonzero(boundary)
+        boundary = first
+        if p.code_mode == "reselect":
+            boundary = first | (self.running.t % p.reselect_every == 0)
+            if learn_master and (boundary & ~first & live).any():
+                self._close_segments(boundary & ~first & live, states, np.zeros_like(first))
+        idx = np.flatnonzero(boundary)
+        if len(idx):
             held = np.where(first[idx], p.codes, self.codes[idx])
             # the equipartition balances the goals' assignment to codes at each episode's
             # start; a re-selection is the master's own choice given the code it follows
@@ -442,14 +480,15 @@ class HierarchyRunner:
         """Codes for the decisions ``idx``: per (copy, state, followed code), the best
         assignment of the copy's goals to codes with no code beyond its share; exact ties
         broken at random (seeded), a uniform code with prob. ``eps_master``."""
-        shape = (len(self._copy_goals), self.agent.worker_q.shape[1], self.params.codes + 1)
         cps, hs = self.copy[idx], held
-        keys = np.ravel_multi_index((cps, states, hs), shape)
-        if increasing(keys):  # each decision its own group, in order
+        # each decision its own group, in order? (with one env per copy, the copy says so)
+        in_order = increasing(cps if self._own_copies else self._decision_keys(cps, states, hs))
+        if in_order:
             which = np.arange(len(idx))
         else:
+            keys = self._decision_keys(cps, states, hs)
             keys, which = np.unique(keys, return_inverse=True)  # sorted like (copy, state, held)
-            cps, states, hs = np.unravel_index(keys, shape)
+            cps, states, hs = np.unravel_index(keys, self._decision_shape)
         if self._only_goal is not None:
             # (the generalisation protocol) each group's best code, in one batch, with the
             # tie noise the loop below would draw, in the same order
@@ -457,7 +496,8 @@ class HierarchyRunner:
             noise = self.rng.random(q.shape)
             if self.code_tries is not None:
                 q = least_tried_first(q, self.code_tries[cps])
-            codes = (q + 1e-9 * noise).argmax(axis=1)[which]
+            codes = (q + 1e-9 * noise).argmax(axis=1)
+            codes = codes if in_order else codes[which]
             if len(which) > len(q):  # several envs of one copy decide at one state (repeated
                 # greedy draws): each breaks the ties on its own; the first of each group
                 # keeps what a lone env would draw, the others draw from ``draw_rng``
@@ -477,7 +517,16 @@ class HierarchyRunner:
                 rows = np.flatnonzero(which == i)
                 codes[rows] = assigned[np.searchsorted(goals, self.env.goals[idx[rows]])]
         explore = self.rng.random(len(idx)) < eps_master
-        return np.where(explore, self.rng.integers(self.params.codes, size=len(idx)), codes)
+        uniform = self.rng.integers(self.params.codes, size=len(idx))  # drawn at eps 0 too
+        return np.where(explore, uniform, codes) if eps_master else codes
+
+    @property
+    def _decision_shape(self) -> tuple[int, int, int]:
+        return len(self._copy_goals), self.agent.worker_q.shape[1], self.params.codes + 1
+
+    def _decision_keys(self, cps, states, held) -> np.ndarray:
+        """One key per (copy, state, followed code): the groups of the equipartition."""
+        return np.ravel_multi_index((cps, states, held), self._decision_shape)
 
     def _reward_terms(self, r_env, previous, codes, first) -> RewardTerms:
         p = self.params
@@ -506,13 +555,15 @@ class HierarchyRunner:
         if self._moves is None:
             return
         for *move, lr in reversed(self._moves):
-            self.agent.worker_update(*move, self.params.gamma, lr)
+            self.agent.worker_update(*move, self.params.gamma, lr, self._own_copies)
         self._moves.clear()
 
     def update_master(self) -> None:
         """SMDP Q-learning on the segments collected since the last update, in order."""
         for segments in self._segments:
-            self.agent.master_update(segments, self.params.master_lr, self.params.gamma)
+            self.agent.master_update(
+                segments, self.params.master_lr, self.params.gamma, self._own_copies
+            )
         self._segments.clear()
 
     def take_episodes(self) -> list[Episode]:

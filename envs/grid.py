@@ -216,11 +216,10 @@ class BatchedGridMaze:
         truncated = (self.t >= self.max_episode_steps) & ~terminated
         done = terminated | truncated
         if done.any():
-            k = int(done.sum())
             self.states[done] = (
                 self._starts[0]
                 if len(self._starts) == 1
-                else self._starts[self.rng.integers(len(self._starts), size=k)]
+                else self._starts[self.rng.integers(len(self._starts), size=int(done.sum()))]
             )
             self.t[done] = 0
         return next_states, terminated.astype(np.float64), terminated, truncated
