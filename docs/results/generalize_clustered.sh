@@ -4,7 +4,8 @@
 # training goals at the corners of the start room (1,1 1,5 5,1 5,5), 4 codes, 5 seeds, methods
 # ihrl, ihrl_uvfa, scratch, scratch_zero; the unseen goals are every other free cell, most of
 # them in the eight rooms training never entered. The same with the opt-in adaptation rules
-# (--adapt-explore-beyond-experience --adapt-master-least-tried) for ihrl. Written to
+# (--adapt-explore-beyond-experience --adapt-master-least-tried) for ihrl, and every method but
+# ihrl_uvfa adapting at step size 1 (--adapt-lr 1; the default 0 keeps the training's). Written to
 # docs/results/generalize_clustered.json (and _by_distance.json). Run from the repository root
 # with the venv active:
 #   bash docs/results/generalize_clustered.sh            # every study
@@ -26,6 +27,7 @@ study() {  # name, then the other arguments
 study nine_rooms_start_room --methods ihrl ihrl_uvfa scratch scratch_zero
 study nine_rooms_start_room_beyond_least_tried --methods ihrl \
   --adapt-explore-beyond-experience --adapt-master-least-tried
+study nine_rooms_start_room_adapt_lr1 --methods ihrl scratch scratch_zero --adapt-lr 1
 flock /tmp/ihrl-generalize-clustered.lock sh -c "
   python docs/results/merge_studies.py generalization $out docs/results/generalize_clustered.json &&
   python docs/results/merge_studies.py by_distance $out docs/results/generalize_clustered_by_distance.json"
