@@ -284,9 +284,11 @@ class GeneralizeConfig:
         0.05, "worker exploration while adapting, every method alike", low=0.0, high=1.0
     )
     adapt_lr: float = param(
-        0.0,
-        "worker Q-learning step size while adapting, every method alike (the adaptation's "
-        "rewards are deterministic: 1 takes each backup in full); 0: the training's worker_lr",
+        1.0,
+        "worker Q-learning step size while adapting, every method alike: the adaptation's "
+        "moves and rewards are deterministic (the grid is, and the posterior term is off), so "
+        "1 takes each backup in full, where a smaller step returns to an optimistic move until "
+        "its value has shrunk; 0: the training's worker_lr (0.5, the default before)",
         low=0.0,
         high=1.0,
     )

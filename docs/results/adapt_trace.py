@@ -4,8 +4,9 @@ docs/results/adapt_trace.json. Run from the repository root with the venv active
     python docs/results/adapt_trace.py RUN_DIR R,C [EPISODES]
 
 (a finished `ihrl train grid` run, the unseen goal's cell, 40 episodes by default). The goal
-alone gets the protocol's copy and defaults (budget, ε, count bonus, sweep), once as the
-default and once with ``--adapt-explore-beyond-experience``; per episode the code the master
+alone gets the protocol's copy and defaults (budget, ε, count bonus, sweep) at the
+training's worker step size (the protocol's default before it became 1), once as the default
+and once with ``--adapt-explore-beyond-experience``; per episode the code the master
 chose, whether it reached the goal, how close it came (BFS moves from the cells it acted in:
 1 where it arrived) and how many of its steps were within 2 moves of the training goal
 nearest the unseen one (the region its code should carry it to). The 36 rooms' trace in the

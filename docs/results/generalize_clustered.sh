@@ -3,9 +3,10 @@
 # the start's own room, as a new user might place them: the built-in 19x19 nine rooms, 4
 # training goals at the corners of the start room (1,1 1,5 5,1 5,5), 4 codes, 5 seeds, methods
 # ihrl, ihrl_uvfa, scratch, scratch_zero; the unseen goals are every other free cell, most of
-# them in the eight rooms training never entered. The same with the opt-in adaptation rules
-# (--adapt-explore-beyond-experience --adapt-master-least-tried) for ihrl, and every method but
-# ihrl_uvfa adapting at step size 1 (--adapt-lr 1; the default 0 keeps the training's). Written to
+# them in the eight rooms training never entered; at the adaptation step size of the time
+# (--adapt-lr 0: the training's 0.5), also with the opt-in adaptation rules
+# (--adapt-explore-beyond-experience --adapt-master-least-tried) for ihrl; and every method but
+# ihrl_uvfa adapting at step size 1 (--adapt-lr 1, the default since). Written to
 # docs/results/generalize_clustered.json (and _by_distance.json). Run from the repository root
 # with the venv active:
 #   bash docs/results/generalize_clustered.sh            # every study
@@ -24,8 +25,8 @@ study() {  # name, then the other arguments
   done
   wait
 }
-study nine_rooms_start_room --methods ihrl ihrl_uvfa scratch scratch_zero
-study nine_rooms_start_room_beyond_least_tried --methods ihrl \
+study nine_rooms_start_room --methods ihrl ihrl_uvfa scratch scratch_zero --adapt-lr 0
+study nine_rooms_start_room_beyond_least_tried --methods ihrl --adapt-lr 0 \
   --adapt-explore-beyond-experience --adapt-master-least-tried
 study nine_rooms_start_room_adapt_lr1 --methods ihrl scratch scratch_zero --adapt-lr 1
 flock /tmp/ihrl-generalize-clustered.lock sh -c "

@@ -1,4 +1,6 @@
 #!/usr/bin/env bash
+# Every study pins --adapt-lr 0 (the training's worker step size, 0.5), the default when they
+# ran (a later commit made 1 the default).
 # The generalisation protocol with the defaults (budget 100) on two unseen mazes of long
 # shared corridors, 4 training goals, 5 seeds, methods ihrl, ihrl_uvfa, scratch, scratch_zero:
 # the 21x21 labyrinth and the 25x25 depth-first maze (docs/results/mazes/); for contrast, an
@@ -17,7 +19,7 @@ study() {  # name, maze file, "other arguments", then the training goals
   [[ "$only" == "  " || "$only" == *" $name "* ]] || return 0
   for s in 0 1 2 3 4; do
     # shellcheck disable=SC2086  # $other holds several arguments
-    ihrl generalize grid --maze "$maze" --train-goals "$@" --codes $# --seed "$s" $other \
+    ihrl generalize grid --maze "$maze" --train-goals "$@" --codes $# --seed "$s" --adapt-lr 0 $other \
       --out "$out/$name/seed$s" --no-progress > /dev/null
   done
 }

@@ -1,4 +1,6 @@
 #!/usr/bin/env bash
+# Every study pins --adapt-lr 0 (the training's worker step size, 0.5), the default when they
+# ran (a later commit made 1 the default).
 # The generalisation protocol on mazes of rooms with the defaults (8 codes, 8 goals), 5 seeds,
 # budget 300 episodes, written to docs/results/generalize_rooms.json, one entry per study:
 # every method on the built-in 19x19 nine rooms (nine_rooms) and 25x25 sixteen rooms
@@ -24,7 +26,7 @@ study() {  # name, maze, then the other arguments
   [[ "$only" == "  " || "$only" == *" $name "* ]] || return 0
   local running=0
   for s in $seeds; do
-    ihrl generalize grid --maze "$maze" --codes 8 --budget 300 --seed "$s" "$@" \
+    ihrl generalize grid --maze "$maze" --codes 8 --budget 300 --seed "$s" --adapt-lr 0 "$@" \
       --out "$out/$name/seed$s" --no-progress > /dev/null &
     if (( ++running % parallel == 0 )); then wait; fi
   done

@@ -1,4 +1,6 @@
 #!/usr/bin/env bash
+# Every study pins --adapt-lr 0 (the training's worker step size, 0.5), the default when they
+# ran (a later commit made 1 the default).
 # Training with the defaults and UVFA zero-shot on mazes that are no built-in
 # (docs/results/mazes/: winding corridors 15x15, two rooms 11x13, a 25x25 depth-first maze with
 # a twentieth of its walls knocked through, a 25x25 maze of sixteen rooms with random doors and
@@ -19,7 +21,7 @@ study() {  # name, maze file, then the training goals
   local name=$1 maze=$2; shift 2
   [[ "$only" == "  " || "$only" == *" $name "* ]] || return 0
   for s in 0 1 2 3 4; do
-    ihrl generalize grid --maze "$maze" --train-goals "$@" --codes $# --seed "$s" \
+    ihrl generalize grid --maze "$maze" --train-goals "$@" --codes $# --seed "$s" --adapt-lr 0 \
       --methods ihrl_uvfa --no-adapt-backward-sweep --adapt-count-bonus 0 \
       --out "$out/$name/seed$s" --no-progress > /dev/null
   done
