@@ -154,6 +154,20 @@ def cmd_sweep(args: argparse.Namespace) -> None:
     )
 
 
+def refuse_training_options(args: argparse.Namespace) -> None:
+    """``--run`` adapts a run as it was trained: a training option beside it would be
+    silently ignored (``--seed 3`` adapting seed 0's run), so it is an error."""
+    grid = {f.name for f in dataclasses.fields(GridConfig)}
+    grid -= {f.name for f in dataclasses.fields(GeneralizeConfig)}
+    given = [k for k in vars(args) if k in grid] + (["config"] if args.config else [])
+    if given:
+        flag = "--" + given[0].replace("_", "-")
+        raise ConfigError(
+            f"{flag} is a training option and --run adapts a finished run as it was trained: "
+            f"drop {flag}, or leave out --run to train a new run with it"
+        )
+
+
 def cmd_generalize_grid(args: argparse.Namespace) -> None:
     """Adapt ``--run DIR``, or train a run into OUT/train first; a maze without an unseen
     goal is refused before anything is written."""
@@ -162,6 +176,7 @@ def cmd_generalize_grid(args: argparse.Namespace) -> None:
 
     gen = build_config(GeneralizeConfig, None, args)
     if args.run:
+        refuse_training_options(args)
         training = train_grid.resume_finished(Path(args.run))
         gg.require_unseen_goals(training.spec)
         out = prepare_out_dir(Path(args.out or "runs/generalize-grid"))

@@ -141,6 +141,8 @@ ROWS = [
     (["generalize", "grid"], ["--run", "{d}/own-folder"], 2, "not an ihrl run"),
     (["generalize", "grid"], ["--run", "{d}/run", "--budget", "0"], 2, "budget must be >= 1"),
     (["generalize", "grid"], ["--run", "{d}/run", "--methods", "magic"], 2, "methods"),
+    (["generalize", "grid"], ["--run", "{d}/run", "--seed", "3"], 2, "--seed is a training"),
+    (["generalize", "grid"], ["--run", "{d}/run", "--config", "open_8goals"], 2, "--config is"),
     (
         ["generalize", "grid"],
         ["--run", "{d}/run", "--adapt-explore-beyond-experience", "--adapt-count-bonus", "0"],
