@@ -482,11 +482,13 @@ class HierarchyRunner:
         broken at random (seeded), a uniform code with prob. ``eps_master``."""
         cps, hs = self.copy[idx], held
         # each decision its own group, in order? (with one env per copy, the copy says so)
-        in_order = increasing(cps if self._own_copies else self._decision_keys(cps, states, hs))
+        keys = None if self._own_copies else self._decision_keys(cps, states, hs)
+        in_order = increasing(cps if keys is None else keys)
         if in_order:
             which = np.arange(len(idx))
         else:
-            keys = self._decision_keys(cps, states, hs)
+            if keys is None:
+                keys = self._decision_keys(cps, states, hs)
             keys, which = np.unique(keys, return_inverse=True)  # sorted like (copy, state, held)
             cps, states, hs = np.unravel_index(keys, self._decision_shape)
         if self._only_goal is not None:

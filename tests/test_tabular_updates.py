@@ -252,33 +252,45 @@ def test_one_goal_per_copy_batch_gives_the_assignment_loops_codes_and_random_str
     assert (reverse[::-1].tolist(), runner.rng.random()) == picked[0]
 
 
+def four_goal_adaptation(steps: int, forced_general_path: bool = False, **options):
+    """Four envs, each on its own copy with one of the maze's four goals (the protocol's
+    adaptation), stepped ``steps`` times in rounds (an env that ends waits for the others;
+    each round ends with the backward sweep, a no-op without it); the agent, env and runner.
+    ``forced_general_path``: the runner's one-env-per-copy shortcuts off."""
+    spec = MazeSpec.from_text("#######\n#G...G#\n#..S..#\n#G...G#\n#######")
+    goals = np.array([spec.index(g) for g in spec.goals])
+    agent = TabularHierarchy(spec.n_states, 1, 4, 2, 1.0, 1.0, copies=4)
+    env = BatchedGridMaze(spec, 4, max_episode_steps=6)
+    params = TabularParams(codes=2, beta=0.0, gamma=0.9)
+    runner = HierarchyRunner(
+        agent,
+        env,
+        params,
+        None,
+        np.random.default_rng(3),
+        goals,
+        copy_of_env=np.arange(4),
+        count_bonus=0.3,
+        **options,
+    )
+    assert runner._own_copies
+    runner._own_copies = not forced_general_path
+    agent.goal_slot = np.zeros(spec.n_states, dtype=np.int64)  # one goal per copy
+    active = np.ones(4, dtype=bool)
+    for _ in range(steps):
+        active &= ~runner.step(0.1, 0.3, active=active)
+        if not active.any():
+            runner.sweep_backward()
+            active[:] = True
+    return agent, env, runner
+
+
 def test_a_run_that_reports_no_episode_learns_exactly_what_a_reporting_one_learns():
     """The adaptation reads no finished episode: without reports nothing is kept, and the
     tables, the envs and the generator end where a reporting run leaves them."""
-    spec = MazeSpec.from_text("#######\n#G...G#\n#..S..#\n#G...G#\n#######")
-    goals = np.array([spec.index(g) for g in spec.goals])
     ends = []
     for report in (True, False):
-        agent = TabularHierarchy(spec.n_states, 1, 4, 2, 1.0, 1.0, copies=4)
-        env = BatchedGridMaze(spec, 4, max_episode_steps=6)
-        params = TabularParams(codes=2, beta=0.0, gamma=0.9)
-        runner = HierarchyRunner(
-            agent,
-            env,
-            params,
-            None,
-            np.random.default_rng(3),
-            goals,
-            copy_of_env=np.arange(4),
-            count_bonus=0.3,
-            report_episodes=report,
-        )
-        agent.goal_slot = np.zeros(spec.n_states, dtype=np.int64)  # one goal per copy
-        active = np.ones(4, dtype=bool)
-        for _ in range(40):
-            active &= ~runner.step(0.1, 0.3, active=active)
-            if not active.any():
-                active[:] = True
+        agent, env, runner = four_goal_adaptation(40, report_episodes=report)
         episodes = runner.take_episodes()
         assert bool(episodes) == report
         ends.append((agent.worker_q, agent.master_q, env.states, runner.rng.random()))
@@ -290,33 +302,9 @@ def test_one_env_per_copy_shortcuts_learn_exactly_what_the_general_path_learns()
     """With one env per copy no two envs share a table entry or a decision group, so the
     runner skips those checks; forced through the general path (repeat checks, sorting,
     ``np.add.at``) the same run ends with the same tables, counts, envs and generator."""
-    spec = MazeSpec.from_text("#######\n#G...G#\n#..S..#\n#G...G#\n#######")
-    goals = np.array([spec.index(g) for g in spec.goals])
     ends = []
-    for shortcuts in (True, False):
-        agent = TabularHierarchy(spec.n_states, 1, 4, 2, 1.0, 1.0, copies=4)
-        env = BatchedGridMaze(spec, 4, max_episode_steps=6)
-        params = TabularParams(codes=2, beta=0.0, gamma=0.9)
-        runner = HierarchyRunner(
-            agent,
-            env,
-            params,
-            None,
-            np.random.default_rng(3),
-            goals,
-            copy_of_env=np.arange(4),
-            count_bonus=0.3,
-            backward_sweep=True,
-        )
-        assert runner._own_copies
-        runner._own_copies = shortcuts
-        agent.goal_slot = np.zeros(spec.n_states, dtype=np.int64)  # one goal per copy
-        active = np.ones(4, dtype=bool)
-        for _ in range(60):
-            active &= ~runner.step(0.1, 0.3, active=active)
-            if not active.any():
-                runner.sweep_backward()
-                active[:] = True
+    for forced in (False, True):
+        agent, env, runner = four_goal_adaptation(60, forced, backward_sweep=True)
         tables = (agent.worker_q, agent.worker_visits, agent.master_q, runner.tries)
         ends.append((*tables, env.states, runner.codes, runner.rng.random()))
     for fast, general in zip(*ends, strict=True):
