@@ -12,7 +12,8 @@
 # code (*_shared_counts); the hierarchy exploring only beyond its codes' experience
 # (*_beyond_experience), and with a master that tries the least tried code first
 # (*_beyond_least_tried); at the adaptation step size 1, the default since, with the bonus
-# and sweep (nine_rooms_step_size1, every method; sixteen_rooms_adapt_lr1, rooms36_adapt_lr1);
+# and sweep (nine_rooms_step_size1, every method; sixteen_rooms_adapt_lr1, rooms36_adapt_lr1)
+# and with both opt-in rules (rooms36_beyond_least_tried_lr1);
 # also, by the goals' distance from the start, the share solved and the
 # median stable solve (docs/results/generalize_rooms_by_distance.json, for the studies run
 # since it was added). Run from the repository root with the venv active:
@@ -54,7 +55,9 @@ study rooms36_beyond_least_tried "$rooms36" "${hierarchy[@]}" "${beyond[@]}" \
 lr1=(--adapt-lr 1)  # the default since; the studies above ran at 0.5
 study nine_rooms_step_size1 nine_rooms "${lr1[@]}"
 study sixteen_rooms_adapt_lr1 sixteen_rooms --methods ihrl scratch scratch_zero "${lr1[@]}"
-study rooms36_adapt_lr1 "$rooms36" --methods ihrl "${lr1[@]}"
+study rooms36_adapt_lr1 "$rooms36" --methods ihrl scratch "${lr1[@]}"
+study rooms36_beyond_least_tried_lr1 "$rooms36" --methods ihrl "${beyond[@]}" \
+  --adapt-master-least-tried "${lr1[@]}"
 flock /tmp/ihrl-generalize-rooms.lock sh -c "
   python docs/results/merge_studies.py generalization $out docs/results/generalize_rooms.json &&
   python docs/results/merge_studies.py by_distance $out docs/results/generalize_rooms_by_distance.json"
