@@ -286,6 +286,7 @@ class HierarchyRunner:
         explore_beyond_experience: bool = False,
         least_tried_codes: bool = False,
         draw_rng: np.random.Generator | None = None,
+        goal_reward: float = 1.0,
     ) -> None:
         """``count_bonus``, ``shared_counts``, ``explore_beyond_experience``,
         ``least_tried_codes`` and ``backward_sweep``: the adaptation's exploration and sweep (see
@@ -294,7 +295,8 @@ class HierarchyRunner:
         never reads them would hold every one, and the garbage collector would walk them all
         again and again). ``draw_rng``: the tie-breaks of the master's choices for envs that
         repeat another env's (copy, state), so repeated greedy draws of one goal choose their
-        codes independently (default: ``rng``)."""
+        codes independently (default: ``rng``). ``goal_reward``: the env reward's scale (the
+        adaptation's, for every learner alike; 1 in training)."""
         self.agent, self.env, self.params, self.rng = agent, env, params, rng
         self.draw_rng = rng if draw_rng is None else draw_rng
         self.posterior, self.posterior_trainer = posterior, posterior_trainer
@@ -317,7 +319,7 @@ class HierarchyRunner:
         # is its own groups, in order, and no two envs share a table entry
         self._own_copies = increasing(self.copy)
         self._segments: list[tuple[np.ndarray, ...]] = []
-        self.count_bonus = count_bonus
+        self.count_bonus, self.goal_reward = count_bonus, goal_reward
         # the bonus's counts: per (copy, state, code, action), or over every code (one slot)
         shape = agent.worker_q.shape
         counted = (shape[0], shape[1], 1, shape[3]) if shared_counts else shape
@@ -411,6 +413,8 @@ class HierarchyRunner:
             else:
                 np.add.at(self.tries, tuple(v[live] for v in (*tried, actions)), 1)
         nxt, r_env, terminated, truncated = env.step(actions)
+        if self.goal_reward != 1.0:
+            r_env = r_env * self.goal_reward
         self.agent.seen_next[states, actions] = nxt
         run.push_window(states, actions)
         terms = self._reward_terms(r_env, previous, self.codes, first)

@@ -235,6 +235,7 @@ def adaptation_runner(
         copy_of_env=np.arange(len(unseen)),
         record=record,
         count_bonus=gen.adapt_count_bonus,
+        goal_reward=gen.adapt_goal_reward,
         backward_sweep=gen.adapt_backward_sweep,
         shared_counts=gen.adapt_shared_counts,
         explore_beyond_experience=gen.adapt_explore_beyond_experience,

@@ -315,6 +315,15 @@ class GeneralizeConfig:
         low=0.0,
         high=100.0,
     )
+    adapt_goal_reward: float = param(
+        1.0,
+        "the reward for reaching an unseen goal while adapting, every method alike (training's "
+        "is 1): above the workers' optimistic initial value (1) and every old value, a path "
+        "found once outweighs the untried moves beside it, so the greedy policy keeps it from "
+        "the next episode on instead of trying them first; measured in the README",
+        low=0.0,
+        low_open=True,
+    )
     adapt_shared_counts: bool = param(
         False,
         "count the bonus's n over every code of an unseen goal's copy instead of per code, so "

@@ -7,7 +7,13 @@ import pytest
 from agents.episode import Episode
 from agents.metrics import information, per_episode_weights, rollout_information, snippets_of
 from agents.params import TabularParams
-from agents.tabular import HierarchyRunner, TabularHierarchy, epsilon_greedy, sequential_rounds
+from agents.tabular import (
+    HierarchyRunner,
+    TabularHierarchy,
+    epsilon_greedy,
+    greedy_episodes,
+    sequential_rounds,
+)
 from envs.grid import BatchedGridMaze
 from envs.maze import MazeSpec
 
@@ -499,3 +505,28 @@ def test_repeated_greedy_draws_of_a_goal_choose_their_codes_independently():
     codes = first_codes(40)
     assert sorted(set(codes)) == [0, 1, 2, 3]
     assert codes[0] == first_codes(1)[0]
+
+
+@pytest.mark.parametrize("seed", [0, 1])
+def test_a_goal_reward_above_the_optimism_keeps_the_path_found_once(seed):
+    """An optimistic learner (every value 1) walks a 4 x 5 room until it meets the goal; the
+    sweep at step size 1 values that walk's moves at gamma^d times the goal's reward. At a
+    reward of 1 every untried move beside the path (still 1) outbids them and the greedy
+    walk leaves the path; at 100 it keeps it, the shortest one (7 moves)."""
+    spec = MazeSpec.from_text("#######\n#S....#\n#.....#\n#.....#\n#....G#\n#######")
+    goal = np.array([spec.index(spec.goals[0])])
+    params = TabularParams(codes=1, beta=0.0, gamma=0.9, worker_lr=1.0)
+    outcomes = []
+    for reward in (1.0, 100.0):
+        agent = TabularHierarchy(spec.n_states, spec.n_states, 4, 1, 1.0, 1.0)
+        env = BatchedGridMaze(spec, 1, max_episode_steps=1000)
+        rng = np.random.default_rng(seed)
+        runner = HierarchyRunner(
+            agent, env, params, None, rng, goal, backward_sweep=True, goal_reward=reward
+        )
+        while not runner.step(0.0, 0.0)[0]:
+            pass
+        runner.sweep_backward()
+        (walk,) = greedy_episodes(agent, spec, goal, params, None, 14, seed=seed, record=False)
+        outcomes.append((walk.success, walk.length))
+    assert outcomes == [(False, 14), (True, 7)]
