@@ -316,11 +316,12 @@ class GeneralizeConfig:
         high=100.0,
     )
     adapt_goal_reward: float = param(
-        1.0,
+        1000.0,
         "the reward for reaching an unseen goal while adapting, every method alike (training's "
         "is 1): above the workers' optimistic initial value (1) and every old value, a path "
         "found once outweighs the untried moves beside it, so the greedy policy keeps it from "
-        "the next episode on instead of trying them first; measured in the README",
+        "the next episode on instead of trying them first; 1: the default before, measured "
+        "against it in the README",
         low=0.0,
         low_open=True,
     )

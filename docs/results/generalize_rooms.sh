@@ -1,6 +1,7 @@
 #!/usr/bin/env bash
-# Every study pins --adapt-lr 0 (the training's worker step size, 0.5), the default when they
-# ran (a later commit made 1 the default).
+# Every study pins --adapt-lr 0 (the training's worker step size, 0.5) and --adapt-goal-reward 1,
+# the defaults when they ran (later commits made 1 and 1000 the defaults; a study that names
+# another value overrides the pin).
 # The generalisation protocol on mazes of rooms with the defaults (8 codes, 8 goals), 5 seeds,
 # budget 300 episodes, written to docs/results/generalize_rooms.json, one entry per study:
 # every method on the built-in 19x19 nine rooms (nine_rooms) and 25x25 sixteen rooms
@@ -14,8 +15,8 @@
 # (*_beyond_least_tried); at the adaptation step size 1, the default since, with the bonus
 # and sweep (nine_rooms_step_size1, every method; sixteen_rooms_adapt_lr1, rooms36_adapt_lr1)
 # and with both opt-in rules (rooms36_beyond_least_tried_lr1); with the goal's reward 1000
-# while adapting (nine_rooms_goal_reward1000, every method; sixteen_rooms_goal_reward1000;
-# rooms36_goal_reward1000, rooms36_beyond_least_tried_goal_reward1000);
+# while adapting, the default since (sixteen_rooms_goal_reward1000, rooms36_goal_reward1000,
+# rooms36_beyond_least_tried_goal_reward1000);
 # also, by the goals' distance from the start, the share solved and the
 # median stable solve (docs/results/generalize_rooms_by_distance.json, for the studies run
 # since it was added). Run from the repository root with the venv active:
@@ -31,7 +32,8 @@ study() {  # name, maze, then the other arguments
   [[ "$only" == "  " || "$only" == *" $name "* ]] || return 0
   local running=0
   for s in $seeds; do
-    ihrl generalize grid --maze "$maze" --codes 8 --budget 300 --seed "$s" --adapt-lr 0 "$@" \
+    ihrl generalize grid --maze "$maze" --codes 8 --budget 300 --seed "$s" --adapt-lr 0 \
+      --adapt-goal-reward 1 "$@" \
       --out "$out/$name/seed$s" --no-progress > /dev/null &
     if (( ++running % parallel == 0 )); then wait; fi
   done
@@ -60,8 +62,7 @@ study sixteen_rooms_adapt_lr1 sixteen_rooms --methods ihrl scratch scratch_zero 
 study rooms36_adapt_lr1 "$rooms36" --methods ihrl scratch "${lr1[@]}"
 study rooms36_beyond_least_tried_lr1 "$rooms36" --methods ihrl "${beyond[@]}" \
   --adapt-master-least-tried "${lr1[@]}"
-reward=(--adapt-goal-reward 1000)  # opt-in: a path found once outweighs the optimism
-study nine_rooms_goal_reward1000 nine_rooms "${lr1[@]}" "${reward[@]}"
+reward=(--adapt-goal-reward 1000)  # the default since: a path found outweighs the optimism
 study sixteen_rooms_goal_reward1000 sixteen_rooms --methods ihrl scratch scratch_zero \
   "${lr1[@]}" "${reward[@]}"
 study rooms36_goal_reward1000 "$rooms36" --methods ihrl scratch "${lr1[@]}" "${reward[@]}"
