@@ -530,3 +530,23 @@ def test_a_goal_reward_above_the_optimism_keeps_the_path_found_once(seed):
         (walk,) = greedy_episodes(agent, spec, goal, params, None, 14, seed=seed, record=False)
         outcomes.append((walk.success, walk.length))
     assert outcomes == [(False, 14), (True, 7)]
+
+
+def test_the_protocol_pays_its_goal_reward_to_every_learner():
+    """The protocol's runner scales the env reward by ``adapt_goal_reward``: a recorded
+    adaptation episode that reaches its goal returns exactly that reward (the master and
+    worker learn from the same terms)."""
+    from experiments.generalize_grid import adaptation_runner, method_agent, unseen_goal_ids
+    from experiments.settings import GeneralizeConfig, GridConfig
+    from experiments.train_grid import GridTraining
+
+    training = GridTraining(GridConfig(maze="open", steps=10))
+    unseen = unseen_goal_ids(training.spec)[:1]
+    gen = GeneralizeConfig(adapt_goal_reward=7.0)
+    agent, params = method_agent("scratch", training, unseen, None)
+    runner = adaptation_runner(training, agent, params, unseen, gen, record=True)
+    ended = []
+    while not ended:
+        runner.step(0.0, 0.0)
+        ended = [ep for ep in runner.take_episodes() if ep.success]
+    assert ended[0].returns["env"] == 7.0
