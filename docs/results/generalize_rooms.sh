@@ -15,7 +15,8 @@
 # (*_beyond_least_tried); at the adaptation step size 1, the default since, with the bonus
 # and sweep (nine_rooms_step_size1, every method; sixteen_rooms_adapt_lr1, rooms36_adapt_lr1)
 # and with both opt-in rules (rooms36_beyond_least_tried_lr1); with the goal's reward 1000
-# while adapting, the default since (sixteen_rooms_goal_reward1000, rooms36_goal_reward1000,
+# while adapting, the default since (nine_rooms_goal_reward1000, every method;
+# sixteen_rooms_goal_reward1000, rooms36_goal_reward1000,
 # rooms36_beyond_least_tried_goal_reward1000);
 # also, by the goals' distance from the start, the share solved and the
 # median stable solve (docs/results/generalize_rooms_by_distance.json, for the studies run
@@ -63,6 +64,7 @@ study rooms36_adapt_lr1 "$rooms36" --methods ihrl scratch "${lr1[@]}"
 study rooms36_beyond_least_tried_lr1 "$rooms36" --methods ihrl "${beyond[@]}" \
   --adapt-master-least-tried "${lr1[@]}"
 reward=(--adapt-goal-reward 1000)  # the default since: a path found outweighs the optimism
+study nine_rooms_goal_reward1000 nine_rooms "${lr1[@]}" "${reward[@]}"
 study sixteen_rooms_goal_reward1000 sixteen_rooms --methods ihrl scratch scratch_zero \
   "${lr1[@]}" "${reward[@]}"
 study rooms36_goal_reward1000 "$rooms36" --methods ihrl scratch "${lr1[@]}" "${reward[@]}"
