@@ -5,7 +5,8 @@ docs/results/adapt_trace.json. Run from the repository root with the venv active
 
 (a finished `ihrl train grid` run, the unseen goal's cell, 40 episodes by default). The goal
 alone gets the protocol's copy and defaults (budget, ε, count bonus, sweep) at the
-training's worker step size (the protocol's default before it became 1), once as the default
+training's worker step size and a goal reward of 1 (the protocol's defaults before they became
+1 and 1000), once as the default
 and once with ``--adapt-explore-beyond-experience``; per episode the code the master
 chose, whether it reached the goal, how close it came (BFS moves from the cells it acted in:
 1 where it arrived) and how many of its steps were within 2 moves of the training goal
