@@ -17,7 +17,9 @@
 # and with both opt-in rules (rooms36_beyond_least_tried_lr1); with the goal's reward 1000
 # while adapting, the default since (nine_rooms_goal_reward1000, every method;
 # sixteen_rooms_goal_reward1000, rooms36_goal_reward1000,
-# rooms36_beyond_least_tried_goal_reward1000);
+# rooms36_beyond_least_tried_goal_reward1000), also with both opt-in rules on nine and sixteen
+# rooms (nine_rooms_beyond_least_tried_goal_reward1000,
+# sixteen_rooms_beyond_least_tried_goal_reward1000);
 # also, by the goals' distance from the start, the share solved and the
 # median stable solve (docs/results/generalize_rooms_by_distance.json, for the studies run
 # since it was added). Run from the repository root with the venv active:
@@ -70,6 +72,10 @@ study sixteen_rooms_goal_reward1000 sixteen_rooms --methods ihrl scratch scratch
 study rooms36_goal_reward1000 "$rooms36" --methods ihrl scratch "${lr1[@]}" "${reward[@]}"
 study rooms36_beyond_least_tried_goal_reward1000 "$rooms36" --methods ihrl "${beyond[@]}" \
   --adapt-master-least-tried "${lr1[@]}" "${reward[@]}"
+study nine_rooms_beyond_least_tried_goal_reward1000 nine_rooms --methods ihrl "${beyond[@]}" \
+  --adapt-master-least-tried "${lr1[@]}" "${reward[@]}"
+study sixteen_rooms_beyond_least_tried_goal_reward1000 sixteen_rooms --methods ihrl \
+  "${beyond[@]}" --adapt-master-least-tried "${lr1[@]}" "${reward[@]}"
 flock /tmp/ihrl-generalize-rooms.lock sh -c "
   python docs/results/merge_studies.py generalization $out docs/results/generalize_rooms.json &&
   python docs/results/merge_studies.py by_distance $out docs/results/generalize_rooms_by_distance.json"
