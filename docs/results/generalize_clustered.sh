@@ -8,8 +8,8 @@
 # (--adapt-explore-beyond-experience --adapt-master-least-tried) for ihrl; and every method but
 # ihrl_uvfa adapting at step size 1 (--adapt-lr 1, the default since); each at the goal's
 # reward while adapting of the time (--adapt-goal-reward 1; 1000 the default since); then at
-# step size 1 and the goal's reward 1000: ihrl, scratch and scratch_zero, and ihrl with the
-# opt-in rules. Written to
+# step size 1 and the goal's reward 1000: ihrl, scratch and scratch_zero, and ihrl with both
+# opt-in rules and with each alone. Written to
 # docs/results/generalize_clustered.json (and _by_distance.json). Run from the repository root
 # with the venv active:
 #   bash docs/results/generalize_clustered.sh            # every study
@@ -36,6 +36,10 @@ study nine_rooms_start_room_goal_reward1000 --methods ihrl scratch scratch_zero 
   --adapt-goal-reward 1000
 study nine_rooms_start_room_beyond_least_tried_goal_reward1000 --methods ihrl --adapt-lr 1 \
   --adapt-goal-reward 1000 --adapt-explore-beyond-experience --adapt-master-least-tried
+study nine_rooms_start_room_beyond_experience_goal_reward1000 --methods ihrl --adapt-lr 1 \
+  --adapt-goal-reward 1000 --adapt-explore-beyond-experience
+study nine_rooms_start_room_least_tried_goal_reward1000 --methods ihrl --adapt-lr 1 \
+  --adapt-goal-reward 1000 --adapt-master-least-tried
 flock /tmp/ihrl-generalize-clustered.lock sh -c "
   python docs/results/merge_studies.py generalization $out docs/results/generalize_clustered.json &&
   python docs/results/merge_studies.py by_distance $out docs/results/generalize_clustered_by_distance.json"

@@ -20,7 +20,9 @@
 # rooms36_beyond_least_tried_goal_reward1000), also with both opt-in rules on nine and sixteen
 # rooms (nine_rooms_beyond_least_tried_goal_reward1000,
 # sixteen_rooms_beyond_least_tried_goal_reward1000) and each rule alone on the 36 rooms
-# (rooms36_beyond_experience_goal_reward1000, rooms36_least_tried_goal_reward1000);
+# (rooms36_beyond_experience_goal_reward1000, rooms36_least_tried_goal_reward1000)
+# and on nine and sixteen rooms (MAZE_beyond_experience_goal_reward1000,
+# MAZE_least_tried_goal_reward1000);
 # also, by the goals' distance from the start, the share solved and the
 # median stable solve (docs/results/generalize_rooms_by_distance.json, for the studies run
 # since it was added). Run from the repository root with the venv active:
@@ -81,6 +83,12 @@ study rooms36_beyond_experience_goal_reward1000 "$rooms36" --methods ihrl "${bey
   "${lr1[@]}" "${reward[@]}"
 study rooms36_least_tried_goal_reward1000 "$rooms36" --methods ihrl --adapt-master-least-tried \
   "${lr1[@]}" "${reward[@]}"
+for maze in nine_rooms sixteen_rooms; do
+  study "${maze}_beyond_experience_goal_reward1000" "$maze" --methods ihrl "${beyond[@]}" \
+    "${lr1[@]}" "${reward[@]}"
+  study "${maze}_least_tried_goal_reward1000" "$maze" --methods ihrl --adapt-master-least-tried \
+    "${lr1[@]}" "${reward[@]}"
+done
 flock /tmp/ihrl-generalize-rooms.lock sh -c "
   python docs/results/merge_studies.py generalization $out docs/results/generalize_rooms.json &&
   python docs/results/merge_studies.py by_distance $out docs/results/generalize_rooms_by_distance.json"
