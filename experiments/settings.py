@@ -337,15 +337,16 @@ class GeneralizeConfig:
         "worker never acted before adapting (its old goal, a cell off its paths) and stays on "
         "to the episode's end: a trained code first carries the episode as far as it knows "
         "the way, then explores from there (a flat learner knows no state: the bonus as "
-        "without it); measured in the README on mazes of 25 and 36 rooms",
+        "without it): it solves every goal of a 36-room maze, where 0.16 stay unsolved "
+        "without it, and costs 1-3 episodes on the smaller mazes (measured in the README)",
     )
     adapt_master_least_tried: bool = param(
-        False,
+        True,
         "among the codes of equal value for an unseen goal (none has reached it yet), the "
         "hierarchy's master takes the one this adaptation has tried least, ties at random: "
         "every code is tried once before any twice, where random draws repeat some and leave "
-        "others untried (a flat learner has one code); measured in the README on mazes of 25 "
-        "and 36 rooms",
+        "others untried (a flat learner has one code); off: the default before, measured "
+        "against it in the README on six mazes",
     )
     methods: list[GridMethod] = param(list(GRID_METHODS), "methods to compare")
     zero_shot_draws: int = param(

@@ -32,8 +32,13 @@ OUT = Path("docs/results/adapt_trace.json")
 
 def trace(training, goal: int, near: int, episodes: int, beyond: bool) -> list[dict]:
     spec = training.spec
-    # the goal reward of the time (1000 the default since): the traced episodes as committed
-    gen = GeneralizeConfig(adapt_explore_beyond_experience=beyond, adapt_goal_reward=1.0)
+    # the goal reward and the master of the time (1000 and the least-tried master the defaults
+    # since): the traced episodes as committed
+    gen = GeneralizeConfig(
+        adapt_explore_beyond_experience=beyond,
+        adapt_goal_reward=1.0,
+        adapt_master_least_tried=False,
+    )
     unseen = np.array([goal])
     agent, params = generalize_grid.method_agent("ihrl", training, unseen, None)
     runner = generalize_grid.adaptation_runner(training, agent, params, unseen, gen, record=True)

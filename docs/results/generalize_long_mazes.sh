@@ -1,7 +1,7 @@
 #!/usr/bin/env bash
-# Every study pins --adapt-lr 0 (the training's worker step size, 0.5) and --adapt-goal-reward 1,
-# the defaults when they ran (later commits made 1 and 1000 the defaults; a study that names
-# another value overrides the pin).
+# Every study pins --adapt-lr 0 (the training's worker step size, 0.5), --adapt-goal-reward 1 and
+# --no-adapt-master-least-tried, the defaults when they ran (later commits made 1, 1000 and the
+# least-tried master the defaults; a study that names another value overrides the pin).
 # The generalisation protocol with the defaults (budget 100) on two unseen mazes of long
 # shared corridors, 4 training goals, 5 seeds, methods ihrl, ihrl_uvfa, scratch, scratch_zero:
 # the 21x21 labyrinth and the 25x25 depth-first maze (docs/results/mazes/); for contrast, an
@@ -21,7 +21,8 @@ study() {  # name, maze file, "other arguments", then the training goals
   for s in 0 1 2 3 4; do
     # shellcheck disable=SC2086  # $other holds several arguments
     ihrl generalize grid --maze "$maze" --train-goals "$@" --codes $# --seed "$s" --adapt-lr 0 \
-      --adapt-goal-reward 1 $other --out "$out/$name/seed$s" --no-progress > /dev/null
+      --adapt-goal-reward 1 --no-adapt-master-least-tried $other --out "$out/$name/seed$s" \
+      --no-progress > /dev/null
   done
 }
 lab=(docs/results/mazes/labyrinth.txt) dfs=(docs/results/mazes/dfs25.txt)
