@@ -8,8 +8,11 @@
 # open 19x19 cave of pillars (cave19.txt, goals drawn at random as a new user might). The same
 # without the adaptation's backward sweep and count bonus (the previous defaults), and with
 # them off: plain ihrl with the adapting master's previous optimistic start, ihrl and scratch
-# adapting at step size 1. Written to docs/results/generalize_long_mazes.json. Run from the
-# repository root with the venv active:
+# adapting at step size 1; and every method at the defaults since (step size 1, the goal's
+# reward 1000, the least-tried master: *_least_tried_goal_reward1000). Written to
+# docs/results/generalize_long_mazes.json (by the goals' distance from the start, for the
+# studies run since that was added: _by_distance.json). Run from the repository root with the
+# venv active:
 #   bash docs/results/generalize_long_mazes.sh            # every study
 #   bash docs/results/generalize_long_mazes.sh NAME...    # only these; the file keeps the others
 set -euo pipefail
@@ -44,7 +47,15 @@ lr1="--methods ihrl scratch --adapt-lr 1 $off"
 study labyrinth_4goals_adapt_lr1 "${lab[@]}" "$lr1" 5,17 13,19 1,14 17,3
 study dfs25_4goals_adapt_lr1 "${dfs[@]}" "$lr1" 6,9 21,20 19,23 5,6
 study cave19_4goals_adapt_lr1 docs/results/mazes/cave19.txt "$lr1" 13,14 9,7 17,2 8,13
+# the defaults since: step size 1, the goal's reward 1000, the least-tried master
+now="$all --adapt-lr 1 --adapt-goal-reward 1000 --adapt-master-least-tried"
+study labyrinth_4goals_least_tried_goal_reward1000 "${lab[@]}" "$now" 5,17 13,19 1,14 17,3
+study dfs25_4goals_least_tried_goal_reward1000 "${dfs[@]}" "$now" 6,9 21,20 19,23 5,6
+study cave19_4goals_least_tried_goal_reward1000 docs/results/mazes/cave19.txt "$now" \
+  13,14 9,7 17,2 8,13
 # parallel invocations merge in turn
-flock /tmp/ihrl-generalize-long.lock \
-  python docs/results/merge_studies.py generalization "$out" docs/results/generalize_long_mazes.json
+flock /tmp/ihrl-generalize-long.lock sh -c "
+  python docs/results/merge_studies.py generalization $out docs/results/generalize_long_mazes.json &&
+  python docs/results/merge_studies.py by_distance $out \
+    docs/results/generalize_long_mazes_by_distance.json"
 rm -rf "$out"
