@@ -9,7 +9,9 @@
 # without the adaptation's backward sweep and count bonus (the previous defaults), and with
 # them off: plain ihrl with the adapting master's previous optimistic start, ihrl and scratch
 # adapting at step size 1; and every method at the defaults since (step size 1, the goal's
-# reward 1000, the least-tried master: *_least_tried_goal_reward1000). Written to
+# reward 1000, the least-tried master: *_least_tried_goal_reward1000), with ihrl also exploring
+# beyond its codes' experience on the two corridor mazes (*_beyond_least_tried_goal_reward1000).
+# Written to
 # docs/results/generalize_long_mazes.json (by the goals' distance from the start, for the
 # studies run since that was added: _by_distance.json). Run from the repository root with the
 # venv active:
@@ -53,6 +55,12 @@ study labyrinth_4goals_least_tried_goal_reward1000 "${lab[@]}" "$now" 5,17 13,19
 study dfs25_4goals_least_tried_goal_reward1000 "${dfs[@]}" "$now" 6,9 21,20 19,23 5,6
 study cave19_4goals_least_tried_goal_reward1000 docs/results/mazes/cave19.txt "$now" \
   13,14 9,7 17,2 8,13
+# and ihrl exploring beyond its codes' experience as well
+beyond="--methods ihrl --adapt-lr 1 --adapt-goal-reward 1000 --adapt-master-least-tried"
+beyond="$beyond --adapt-explore-beyond-experience"
+study labyrinth_4goals_beyond_least_tried_goal_reward1000 "${lab[@]}" "$beyond" \
+  5,17 13,19 1,14 17,3
+study dfs25_4goals_beyond_least_tried_goal_reward1000 "${dfs[@]}" "$beyond" 6,9 21,20 19,23 5,6
 # parallel invocations merge in turn
 flock /tmp/ihrl-generalize-long.lock sh -c "
   python docs/results/merge_studies.py generalization $out docs/results/generalize_long_mazes.json &&
