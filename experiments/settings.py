@@ -332,13 +332,15 @@ class GeneralizeConfig:
         "flat learner has one code); measured in the README on mazes of 25 and 36 rooms",
     )
     adapt_explore_beyond_experience: bool = param(
-        False,
+        True,
         "the count bonus starts in an episode once it reaches a state where its code's "
         "worker never acted before adapting (its old goal, a cell off its paths) and stays on "
         "to the episode's end: a trained code first carries the episode as far as it knows "
         "the way, then explores from there (a flat learner knows no state: the bonus as "
-        "without it): it solves every goal of a 36-room maze, where 0.16 stay unsolved "
-        "without it, and costs 1-3 episodes on the smaller mazes (measured in the README)",
+        "without it; nothing without the bonus): with it every goal of the 8 mazes measured is "
+        "solved within the budget, where without it 0.15-0.17 of the goals of the 36 rooms and "
+        "of two corridor mazes stay unsolved; it costs up to one episode on mazes of rooms "
+        "(README); off: the default before",
     )
     adapt_master_least_tried: bool = param(
         True,
@@ -354,15 +356,11 @@ class GeneralizeConfig:
     )
 
     def validate(self) -> None:
-        for flag, on in (
-            ("--adapt-shared-counts", self.adapt_shared_counts),
-            ("--adapt-explore-beyond-experience", self.adapt_explore_beyond_experience),
-        ):
-            if on and self.adapt_count_bonus == 0:
-                raise ConfigError(
-                    f"{flag} shapes the count bonus, which --adapt-count-bonus 0 turns off: "
-                    "give a bonus above 0 or drop the flag"
-                )
+        if self.adapt_shared_counts and self.adapt_count_bonus == 0:
+            raise ConfigError(
+                "--adapt-shared-counts shapes the count bonus, which --adapt-count-bonus 0 turns "
+                "off: give a bonus above 0 or drop the flag"
+            )
 
 
 @dataclass

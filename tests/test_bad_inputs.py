@@ -145,7 +145,7 @@ ROWS = [
     (["generalize", "grid"], ["--run", "{d}/run", "--config", "open_8goals"], 2, "--config is"),
     (
         ["generalize", "grid"],
-        ["--run", "{d}/run", "--adapt-explore-beyond-experience", "--adapt-count-bonus", "0"],
+        ["--run", "{d}/run", "--adapt-shared-counts", "--adapt-count-bonus", "0"],
         2,
         "shapes the count bonus",
     ),

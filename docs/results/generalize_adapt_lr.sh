@@ -12,8 +12,9 @@ set -euo pipefail
 out=$(mktemp -d)
 lab=(--maze docs/results/mazes/labyrinth.txt --train-goals 5,17 13,19 1,14 17,3 --codes 4)
 rooms=(--maze sixteen_rooms --codes 8 --budget 300)
-# the goal reward and the master of the time (1000 and the least-tried master the defaults since)
-two=(--methods ihrl scratch --no-progress --adapt-goal-reward 1 --no-adapt-master-least-tried)
+# the goal reward and the rules of the time (1000 and both rules the defaults since)
+two=(--methods ihrl scratch --no-progress --adapt-goal-reward 1 --no-adapt-master-least-tried
+  --no-adapt-explore-beyond-experience)
 ihrl generalize grid "${lab[@]}" --seed 0 "${two[@]}" --adapt-lr 0 \
   --out "$out/labyrinth_4goals_adapt_lr0/seed0" > /dev/null
 ihrl generalize grid --run "$out/labyrinth_4goals_adapt_lr0/seed0/train" "${two[@]}" \
@@ -23,7 +24,8 @@ ihrl generalize grid "${rooms[@]}" --seed 0 "${two[@]}" --adapt-lr 0 \
 ihrl generalize grid --run "$out/sixteen_rooms_adapt_lr0/seed0/train" --budget 300 "${two[@]}" \
   --adapt-lr 1 --out "$out/sixteen_rooms_adapt_lr1/seed0" > /dev/null
 ihrl generalize grid --maze docs/results/mazes/rooms36.txt --codes 8 --budget 300 --seed 0 \
-  --methods ihrl --adapt-lr 1 --adapt-goal-reward 1 --no-adapt-master-least-tried --no-progress \
+  --methods ihrl --adapt-lr 1 --adapt-goal-reward 1 --no-adapt-master-least-tried \
+  --no-adapt-explore-beyond-experience --no-progress \
   --out "$out/rooms36_adapt_lr1/seed0" > /dev/null
 python docs/results/merge_studies.py generalization "$out" docs/results/generalize_adapt_lr.json
 rm -rf "$out"

@@ -7,8 +7,9 @@
 # (--adapt-lr 0: the training's 0.5), also with the opt-in adaptation rules
 # (--adapt-explore-beyond-experience --adapt-master-least-tried) for ihrl; and every method but
 # ihrl_uvfa adapting at step size 1 (--adapt-lr 1, the default since); each at the goal's
-# reward while adapting and the master of the time (--adapt-goal-reward 1
-# --no-adapt-master-least-tried; 1000 and the least-tried master the defaults since); then at
+# reward while adapting and the rules of the time (--adapt-goal-reward 1
+# --no-adapt-master-least-tried --no-adapt-explore-beyond-experience; 1000 and both rules the
+# defaults since); then at
 # step size 1 and the goal's reward 1000: ihrl, scratch and scratch_zero, and ihrl with both
 # opt-in rules and with each alone. Written to
 # docs/results/generalize_clustered.json (and _by_distance.json). Run from the repository root
@@ -24,8 +25,8 @@ study() {  # name, then the other arguments
   local running=0
   for s in 0 1 2 3 4; do
     ihrl generalize grid --maze nine_rooms --train-goals 1,1 1,5 5,1 5,5 --codes 4 --seed "$s" \
-      --adapt-goal-reward 1 --no-adapt-master-least-tried "$@" --out "$out/$name/seed$s" \
-      --no-progress > /dev/null &
+      --adapt-goal-reward 1 --no-adapt-master-least-tried --no-adapt-explore-beyond-experience \
+      "$@" --out "$out/$name/seed$s" --no-progress > /dev/null &
     if (( ++running % parallel == 0 )); then wait; fi
   done
   wait

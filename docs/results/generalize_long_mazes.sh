@@ -1,7 +1,8 @@
 #!/usr/bin/env bash
-# Every study pins --adapt-lr 0 (the training's worker step size, 0.5), --adapt-goal-reward 1 and
-# --no-adapt-master-least-tried, the defaults when they ran (later commits made 1, 1000 and the
-# least-tried master the defaults; a study that names another value overrides the pin).
+# Every study pins --adapt-lr 0 (the training's worker step size, 0.5), --adapt-goal-reward 1,
+# --no-adapt-master-least-tried and --no-adapt-explore-beyond-experience, the defaults when they
+# ran (later commits made 1, 1000 and both rules the defaults; a study that names another value
+# overrides the pin).
 # The generalisation protocol with the defaults (budget 100) on two unseen mazes of long
 # shared corridors, 4 training goals, 5 seeds, methods ihrl, ihrl_uvfa, scratch, scratch_zero:
 # the 21x21 labyrinth and the 25x25 depth-first maze (docs/results/mazes/); for contrast, an
@@ -26,8 +27,8 @@ study() {  # name, maze file, "other arguments", then the training goals
   for s in 0 1 2 3 4; do
     # shellcheck disable=SC2086  # $other holds several arguments
     ihrl generalize grid --maze "$maze" --train-goals "$@" --codes $# --seed "$s" --adapt-lr 0 \
-      --adapt-goal-reward 1 --no-adapt-master-least-tried $other --out "$out/$name/seed$s" \
-      --no-progress > /dev/null
+      --adapt-goal-reward 1 --no-adapt-master-least-tried --no-adapt-explore-beyond-experience \
+      $other --out "$out/$name/seed$s" --no-progress > /dev/null
   done
 }
 lab=(docs/results/mazes/labyrinth.txt) dfs=(docs/results/mazes/dfs25.txt)
@@ -49,7 +50,7 @@ lr1="--methods ihrl scratch --adapt-lr 1 $off"
 study labyrinth_4goals_adapt_lr1 "${lab[@]}" "$lr1" 5,17 13,19 1,14 17,3
 study dfs25_4goals_adapt_lr1 "${dfs[@]}" "$lr1" 6,9 21,20 19,23 5,6
 study cave19_4goals_adapt_lr1 docs/results/mazes/cave19.txt "$lr1" 13,14 9,7 17,2 8,13
-# the defaults since: step size 1, the goal's reward 1000, the least-tried master
+# step size 1, the goal's reward 1000, the least-tried master
 now="$all --adapt-lr 1 --adapt-goal-reward 1000 --adapt-master-least-tried"
 study labyrinth_4goals_least_tried_goal_reward1000 "${lab[@]}" "$now" 5,17 13,19 1,14 17,3
 study dfs25_4goals_least_tried_goal_reward1000 "${dfs[@]}" "$now" 6,9 21,20 19,23 5,6

@@ -1,7 +1,8 @@
 #!/usr/bin/env bash
-# Every study pins --adapt-lr 0 (the training's worker step size, 0.5), --adapt-goal-reward 1 and
-# --no-adapt-master-least-tried, the defaults when they ran (later commits made 1, 1000 and the
-# least-tried master the defaults; a study that names another value overrides the pin).
+# Every study pins --adapt-lr 0 (the training's worker step size, 0.5), --adapt-goal-reward 1,
+# --no-adapt-master-least-tried and --no-adapt-explore-beyond-experience, the defaults when they
+# ran (later commits made 1, 1000 and both rules the defaults; a study that names another value
+# overrides the pin).
 # The generalisation protocol on mazes of rooms with the defaults (8 codes, 8 goals), 5 seeds,
 # budget 300 episodes, written to docs/results/generalize_rooms.json, one entry per study:
 # every method on the built-in 19x19 nine rooms (nine_rooms) and 25x25 sixteen rooms
@@ -39,7 +40,8 @@ study() {  # name, maze, then the other arguments
   local running=0
   for s in $seeds; do
     ihrl generalize grid --maze "$maze" --codes 8 --budget 300 --seed "$s" --adapt-lr 0 \
-      --adapt-goal-reward 1 --no-adapt-master-least-tried "$@" \
+      --adapt-goal-reward 1 --no-adapt-master-least-tried --no-adapt-explore-beyond-experience \
+      "$@" \
       --out "$out/$name/seed$s" --no-progress > /dev/null &
     if (( ++running % parallel == 0 )); then wait; fi
   done

@@ -1,7 +1,8 @@
 #!/usr/bin/env bash
-# Every study pins --adapt-lr 0 (the training's worker step size, 0.5), --adapt-goal-reward 1 and
-# --no-adapt-master-least-tried, the defaults when they ran (later commits made 1, 1000 and the
-# least-tried master the defaults; a study that names another value overrides the pin).
+# Every study pins --adapt-lr 0 (the training's worker step size, 0.5), --adapt-goal-reward 1,
+# --no-adapt-master-least-tried and --no-adapt-explore-beyond-experience, the defaults when they
+# ran (later commits made 1, 1000 and both rules the defaults; a study that names another value
+# overrides the pin).
 # Training with the defaults and UVFA zero-shot on mazes that are no built-in
 # (docs/results/mazes/: winding corridors 15x15, two rooms 11x13, a 25x25 depth-first maze with
 # a twentieth of its walls knocked through, a 25x25 maze of sixteen rooms with random doors and
@@ -23,7 +24,8 @@ study() {  # name, maze file, then the training goals
   [[ "$only" == "  " || "$only" == *" $name "* ]] || return 0
   for s in 0 1 2 3 4; do
     ihrl generalize grid --maze "$maze" --train-goals "$@" --codes $# --seed "$s" --adapt-lr 0 \
-      --adapt-goal-reward 1 --no-adapt-master-least-tried --methods ihrl_uvfa \
+      --adapt-goal-reward 1 --no-adapt-master-least-tried --no-adapt-explore-beyond-experience \
+      --methods ihrl_uvfa \
       --no-adapt-backward-sweep --adapt-count-bonus 0 \
       --out "$out/$name/seed$s" --no-progress > /dev/null
   done
