@@ -11,7 +11,7 @@
 # them off: plain ihrl with the adapting master's previous optimistic start, ihrl and scratch
 # adapting at step size 1; and every method at the defaults since (step size 1, the goal's
 # reward 1000, the least-tried master: *_least_tried_goal_reward1000), with ihrl also exploring
-# beyond its codes' experience on the two corridor mazes (*_beyond_least_tried_goal_reward1000).
+# beyond its codes' experience (*_beyond_least_tried_goal_reward1000, the defaults since).
 # Written to
 # docs/results/generalize_long_mazes.json (by the goals' distance from the start, for the
 # studies run since that was added: _by_distance.json). Run from the repository root with the
@@ -62,6 +62,8 @@ beyond="$beyond --adapt-explore-beyond-experience"
 study labyrinth_4goals_beyond_least_tried_goal_reward1000 "${lab[@]}" "$beyond" \
   5,17 13,19 1,14 17,3
 study dfs25_4goals_beyond_least_tried_goal_reward1000 "${dfs[@]}" "$beyond" 6,9 21,20 19,23 5,6
+study cave19_4goals_beyond_least_tried_goal_reward1000 docs/results/mazes/cave19.txt "$beyond" \
+  13,14 9,7 17,2 8,13
 # parallel invocations merge in turn
 flock /tmp/ihrl-generalize-long.lock sh -c "
   python docs/results/merge_studies.py generalization $out docs/results/generalize_long_mazes.json &&
