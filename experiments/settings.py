@@ -348,7 +348,7 @@ class GeneralizeConfig:
         "hierarchy's master takes the one this adaptation has tried least, ties at random: "
         "every code is tried once before any twice, where random draws repeat some and leave "
         "others untried (a flat learner has one code); off: the default before, measured "
-        "against it in the README on six mazes",
+        "against it in the README on eight mazes",
     )
     methods: list[GridMethod] = param(list(GRID_METHODS), "methods to compare")
     zero_shot_draws: int = param(
