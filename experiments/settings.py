@@ -337,7 +337,7 @@ class GeneralizeConfig:
         "worker never acted before adapting (its old goal, a cell off its paths) and stays on "
         "to the episode's end: a trained code first carries the episode as far as it knows "
         "the way, then explores from there (a flat learner knows no state: the bonus as "
-        "without it; nothing without the bonus): with it every goal of the 8 mazes measured is "
+        "without it; nothing without the bonus): with it every goal of the 9 mazes measured is "
         "solved within the budget, where without it 0.15-0.17 of the goals of the 36 rooms and "
         "of two corridor mazes stay unsolved; it costs up to one episode on mazes of rooms "
         "(README); off: the default before",
@@ -348,7 +348,7 @@ class GeneralizeConfig:
         "hierarchy's master takes the one this adaptation has tried least, ties at random: "
         "every code is tried once before any twice, where random draws repeat some and leave "
         "others untried (a flat learner has one code); off: the default before, measured "
-        "against it in the README on eight mazes",
+        "against it in the README on nine mazes",
     )
     methods: list[GridMethod] = param(list(GRID_METHODS), "methods to compare")
     zero_shot_draws: int = param(
