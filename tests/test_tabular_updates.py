@@ -550,3 +550,22 @@ def test_the_protocol_pays_its_goal_reward_to_every_learner():
         runner.step(0.0, 0.0)
         ended = [ep for ep in runner.take_episodes() if ep.success]
     assert ended[0].returns["env"] == 7.0
+
+
+@pytest.mark.parametrize("on", [True, False])
+def test_the_protocol_hands_its_two_rules_to_the_hierarchy(on):
+    """Both rules are the protocol's defaults and reach the hierarchy's runner; ``--no-...``
+    turns each off (the committed studies pin them off)."""
+    from experiments.generalize_grid import adaptation_runner, method_agent, unseen_goal_ids
+    from experiments.settings import GeneralizeConfig, GridConfig
+    from experiments.train_grid import GridTraining
+
+    training = GridTraining(GridConfig(maze="open", steps=10))
+    unseen = unseen_goal_ids(training.spec)[:2]
+    rules = (
+        {} if on else {"adapt_master_least_tried": False, "adapt_explore_beyond_experience": False}
+    )
+    agent, params = method_agent("ihrl", training, unseen, None)
+    runner = adaptation_runner(training, agent, params, unseen, GeneralizeConfig(**rules))
+    assert (runner.code_tries is not None) is on
+    assert (runner._experienced is not None) is on
