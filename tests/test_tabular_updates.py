@@ -532,19 +532,25 @@ def test_a_goal_reward_above_the_optimism_keeps_the_path_found_once(seed):
     assert outcomes == [(False, 14), (True, 7)]
 
 
-def test_the_protocol_pays_its_goal_reward_to_every_learner():
-    """The protocol's runner scales the env reward by ``adapt_goal_reward``: a recorded
-    adaptation episode that reaches its goal returns exactly that reward (the master and
-    worker learn from the same terms)."""
+def protocol_runner(method: str, goals: int, record: bool = False, **protocol):
+    """The generalisation protocol's runner for ``method`` on the first ``goals`` unseen goals
+    of an untrained open-grid run, with ``protocol`` overriding the GeneralizeConfig defaults."""
     from experiments.generalize_grid import adaptation_runner, method_agent, unseen_goal_ids
     from experiments.settings import GeneralizeConfig, GridConfig
     from experiments.train_grid import GridTraining
 
     training = GridTraining(GridConfig(maze="open", steps=10))
-    unseen = unseen_goal_ids(training.spec)[:1]
-    gen = GeneralizeConfig(adapt_goal_reward=7.0)
-    agent, params = method_agent("scratch", training, unseen, None)
-    runner = adaptation_runner(training, agent, params, unseen, gen, record=True)
+    unseen = unseen_goal_ids(training.spec)[:goals]
+    agent, params = method_agent(method, training, unseen, None)
+    gen = GeneralizeConfig(**protocol)
+    return adaptation_runner(training, agent, params, unseen, gen, record=record)
+
+
+def test_the_protocol_pays_its_goal_reward_to_every_learner():
+    """The protocol's runner scales the env reward by ``adapt_goal_reward``: a recorded
+    adaptation episode that reaches its goal returns exactly that reward (the master and
+    worker learn from the same terms)."""
+    runner = protocol_runner("scratch", 1, record=True, adapt_goal_reward=7.0)
     ended = []
     while not ended:
         runner.step(0.0, 0.0)
@@ -556,16 +562,9 @@ def test_the_protocol_pays_its_goal_reward_to_every_learner():
 def test_the_protocol_hands_its_two_rules_to_the_hierarchy(on):
     """Both rules are the protocol's defaults and reach the hierarchy's runner; ``--no-...``
     turns each off (the committed studies pin them off)."""
-    from experiments.generalize_grid import adaptation_runner, method_agent, unseen_goal_ids
-    from experiments.settings import GeneralizeConfig, GridConfig
-    from experiments.train_grid import GridTraining
-
-    training = GridTraining(GridConfig(maze="open", steps=10))
-    unseen = unseen_goal_ids(training.spec)[:2]
     rules = (
         {} if on else {"adapt_master_least_tried": False, "adapt_explore_beyond_experience": False}
     )
-    agent, params = method_agent("ihrl", training, unseen, None)
-    runner = adaptation_runner(training, agent, params, unseen, GeneralizeConfig(**rules))
+    runner = protocol_runner("ihrl", 2, **rules)
     assert (runner.code_tries is not None) is on
     assert (runner._experienced is not None) is on

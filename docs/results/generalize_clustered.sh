@@ -9,9 +9,8 @@
 # ihrl_uvfa adapting at step size 1 (--adapt-lr 1, the default since); each at the goal's
 # reward while adapting and the rules of the time (--adapt-goal-reward 1
 # --no-adapt-master-least-tried --no-adapt-explore-beyond-experience; 1000 and both rules the
-# defaults since); then at
-# step size 1 and the goal's reward 1000: ihrl, scratch and scratch_zero, and ihrl with both
-# opt-in rules and with each alone. Written to
+# defaults since); then at step size 1 and the goal's reward 1000: ihrl, scratch and
+# scratch_zero, and ihrl with both rules and with each alone. Written to
 # docs/results/generalize_clustered.json (and _by_distance.json). Run from the repository root
 # with the venv active:
 #   bash docs/results/generalize_clustered.sh            # every study

@@ -51,14 +51,14 @@ study labyrinth_4goals_adapt_lr1 "${lab[@]}" "$lr1" 5,17 13,19 1,14 17,3
 study dfs25_4goals_adapt_lr1 "${dfs[@]}" "$lr1" 6,9 21,20 19,23 5,6
 study cave19_4goals_adapt_lr1 docs/results/mazes/cave19.txt "$lr1" 13,14 9,7 17,2 8,13
 # step size 1, the goal's reward 1000, the least-tried master
-now="$all --adapt-lr 1 --adapt-goal-reward 1000 --adapt-master-least-tried"
+protocol="--adapt-lr 1 --adapt-goal-reward 1000 --adapt-master-least-tried"
+now="$all $protocol"
 study labyrinth_4goals_least_tried_goal_reward1000 "${lab[@]}" "$now" 5,17 13,19 1,14 17,3
 study dfs25_4goals_least_tried_goal_reward1000 "${dfs[@]}" "$now" 6,9 21,20 19,23 5,6
 study cave19_4goals_least_tried_goal_reward1000 docs/results/mazes/cave19.txt "$now" \
   13,14 9,7 17,2 8,13
 # and ihrl exploring beyond its codes' experience as well
-beyond="--methods ihrl --adapt-lr 1 --adapt-goal-reward 1000 --adapt-master-least-tried"
-beyond="$beyond --adapt-explore-beyond-experience"
+beyond="--methods ihrl $protocol --adapt-explore-beyond-experience"
 study labyrinth_4goals_beyond_least_tried_goal_reward1000 "${lab[@]}" "$beyond" \
   5,17 13,19 1,14 17,3
 study dfs25_4goals_beyond_least_tried_goal_reward1000 "${dfs[@]}" "$beyond" 6,9 21,20 19,23 5,6

@@ -1,8 +1,9 @@
 #!/usr/bin/env bash
-# The opt-in adaptation rules on the study mazes: the reproduction's 4-goal configs (open and
+# The adaptation rules on the study mazes: the reproduction's 4-goal configs (open and
 # four rooms, 4 codes, budget 100, 5 seeds), ihrl exploring beyond its codes' experience
-# without the least-tried master (*_beyond_experience) and with it (*_beyond_least_tried);
-# the master alone is the reproduction (docs/results/reproduce.json) and neither rule is
+# without the least-tried master (*_beyond_experience) and with it (*_beyond_least_tried, the
+# defaults since: the reproduction, docs/results/reproduce.json, gives the same rows); the
+# master alone is docs/results/reproduce_beyond_off.json and neither rule
 # docs/results/reproduce_least_tried_off.json. Written to
 # docs/results/generalize_study_mazes_rules.json (and _by_distance.json). Run from the
 # repository root with the venv active:
