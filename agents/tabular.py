@@ -182,7 +182,7 @@ def epsilon_greedy(values: np.ndarray, epsilon: float, rng: np.random.Generator)
     if epsilon == 0.0:
         return best
     explore = rng.random(n) < epsilon
-    return np.where(explore, rng.integers(k, size=n), best)
+    return np.where(explore, rng.integers(k, size=n, dtype=np.int64), best)
 
 
 def least_tried_first(values: np.ndarray, tries: np.ndarray) -> np.ndarray:
@@ -231,17 +231,15 @@ class RunningEpisodes:
     def finish(self, idx: np.ndarray, goals, terminated, keep: np.ndarray) -> list[Episode]:
         """End the episodes of envs ``idx``; the ones in ``keep`` are returned as episodes."""
         kept = idx[keep[idx]]
-        columns = (kept, goals[kept], terminated[kept], self.t[kept], self.terms[kept])
-        episodes = (
-            [
+        episodes = []
+        if len(kept):
+            columns = (kept, goals[kept], terminated[kept], self.t[kept], self.terms[kept])
+            episodes = [
                 Episode(
                     env=i, goal=g, success=ok, length=t, returns=dict(zip(TERMS, r, strict=True))
                 )
                 for i, g, ok, t, r in zip(*(c.tolist() for c in columns), strict=True)
             ]
-            if len(kept)
-            else []
-        )
         if self.record:
             for ep in episodes:
                 states, actions, codes, *rewards = zip(*self.traces[ep.env], strict=True)
@@ -416,7 +414,8 @@ class HierarchyRunner:
         if self.goal_reward != 1.0:
             r_env = r_env * self.goal_reward
         self.agent.seen_next[states, actions] = nxt
-        run.push_window(states, actions)
+        if self.posterior is not None:  # the window is what the posterior reads
+            run.push_window(states, actions)
         terms = self._reward_terms(r_env, previous, self.codes, first)
         if learn_worker:
             moved = (self.copy, states, self.codes.copy(), actions, terms.total, nxt, terminated)
@@ -523,7 +522,8 @@ class HierarchyRunner:
                 rows = np.flatnonzero(which == i)
                 codes[rows] = assigned[np.searchsorted(goals, self.env.goals[idx[rows]])]
         explore = self.rng.random(len(idx)) < eps_master
-        uniform = self.rng.integers(self.params.codes, size=len(idx))  # drawn at eps 0 too
+        # drawn at eps 0 too; the explicit dtype is the default's, without its lookup
+        uniform = self.rng.integers(self.params.codes, size=len(idx), dtype=np.int64)
         return np.where(explore, uniform, codes) if eps_master else codes
 
     @property
