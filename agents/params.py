@@ -15,6 +15,7 @@ from typing import Any, Literal
 CodeMode = Literal["fixed", "reselect"]
 MasterAssign = Literal["equipartition", "greedy"]
 PosteriorArch = Literal["mlp", "conv", "gru"]
+CodeHindsight = Literal["reached", "any"]
 
 
 def param(
@@ -153,5 +154,13 @@ class NeuralParams(CoreParams):
         True,
         "relabel sampled worker transitions with the code the master assigns to a goal "
         "reached later in the episode, env reward recomputed (HER's future strategy)",
+    )
+    code_hindsight: CodeHindsight = param(
+        "reached",
+        "a code-only worker's hindsight goal: reached, a training goal the episode reached "
+        "later; any, a training goal drawn at random, reached or not (HER's random strategy "
+        "over the training goals): each code's value is the world's return for its own goal, "
+        "so once its reward is recomputed any transition teaches every code, which a dense "
+        "reward makes informative",
     )
     worker_goal: bool = param(False, "also show the goal to the worker (off, as in the paper)")

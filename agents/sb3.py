@@ -257,8 +257,10 @@ class IntrinsicReplayBuffer(DictReplayBuffer):
     after SB3's own ``_get_samples`` picks rows and envs, the id finds the snippet, code and
     reward terms of exactly those transitions. Hindsight (``relabel_ratio`` > 0, like HER's
     ``future`` strategy with k = ratio / (1 - ratio)): a sampled transition of a finished
-    episode takes a goal the episode reached at or after it, the code the master assigns to
-    that goal from the episode's start, and the env reward recomputed for that goal; the
+    episode takes a goal the episode reached at or after it (a code-only worker: a training
+    goal reached later, or with ``code_hindsight = "any"`` any training goal), the code the
+    master assigns to that goal from the episode's start, and the env reward recomputed for
+    that goal; the
     posterior term is then computed for the new code. A relabelled transition that reaches
     its goal is terminal (see :class:`TerminalHerReplayBuffer`); others keep the stored done.
     """
@@ -389,8 +391,11 @@ class IntrinsicReplayBuffer(DictReplayBuffer):
         if h.params.worker_goal:  # any point reached later: HER's future strategy
             offset = np.random.randint((pos - start) % self.buffer_size, length)
             goals = self.next_achieved[(start + offset) % self.buffer_size, e].astype(np.float64)
-        else:  # a training goal reached later
-            target = self.reached[pos, e]
+        else:  # a training goal: one reached later, or any (``code_hindsight``)
+            if h.params.code_hindsight == "any" and len(self.targets):
+                target = np.random.randint(len(self.targets), size=len(pos))
+            else:
+                target = self.reached[pos, e]
             keep = target >= 0
             rows, pos, e, target, first_obs = (v[keep] for v in (rows, pos, e, target, first_obs))
             goals = self.targets[target]

@@ -273,6 +273,40 @@ def test_hindsight_of_a_code_only_worker_relabels_with_training_goals_reached_la
         assert rewards[i] == pytest.approx(expected + buffer.planner_terms(row, 0))
 
 
+def test_hindsight_of_a_code_only_worker_can_relabel_with_any_training_goal():
+    """``code_hindsight = "any"``: every sampled transition of a finished episode (ratio 1)
+    takes a training goal whether reached or not, that goal's code from the episode's start
+    and its (dense) reward recomputed; every goal is drawn, so codes change."""
+    from envs.goal_env import TrainingReward
+
+    world, h = arena_hierarchy(codes=4, beta=0.0, code_hindsight="any")
+    world.max_episode_steps = 10
+    dense = TrainingReward(world, dense=True)
+    buffer = fill_buffer(h, CodeConditionedEnv(dense, h), 40, relabel_ratio=1.0)
+    buffer.use_world(dense)
+    targets = np.array([[0.2, 0.0], [-0.2, 0.0], [0.0, 0.2]])  # none of them reached
+    buffer.set_targets(targets, world.is_success)
+    np.random.seed(2)
+    rows = np.random.randint(0, buffer.size(), size=128)
+    np.random.seed(2)
+    samples = buffer.sample(128)
+    codes = samples.observations["code"].view(-1).numpy().astype(np.int64)
+    rewards = samples.rewards.view(-1).numpy()
+    first = buffer.observations["observation"][rows - rows % 10, 0]
+    drawn = []
+    for i, row in enumerate(rows):
+        achieved, planner = buffer.next_achieved[row, 0], buffer.planner_terms(row, 0)
+        (goal,) = [
+            j
+            for j, t in enumerate(targets)
+            if rewards[i] == pytest.approx(dense.compute_reward(achieved, t, None) + planner)
+        ]
+        assert codes[i] == h.codes_for(h.start_inputs(first[i : i + 1], targets[goal][None]))[0]
+        drawn.append(goal)
+    assert set(drawn) == {0, 1, 2}
+    assert (codes != buffer.codes[rows, 0]).any()
+
+
 def test_hindsight_skips_the_running_episode():
     world, h = arena_hierarchy(codes=4, beta=0.0)
     world.max_episode_steps = 100
