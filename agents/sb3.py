@@ -260,9 +260,9 @@ class IntrinsicReplayBuffer(DictReplayBuffer):
     episode takes a goal the episode reached at or after it (a code-only worker: a training
     goal reached later, or with ``code_hindsight = "any"`` any training goal), the code the
     master assigns to that goal from the episode's start, and the env reward recomputed for
-    that goal; the
-    posterior term is then computed for the new code. A relabelled transition that reaches
-    its goal is terminal (see :class:`TerminalHerReplayBuffer`); others keep the stored done.
+    that goal; the posterior term is then computed for the new code. A relabelled transition
+    that reaches its goal is terminal (see :class:`TerminalHerReplayBuffer`); others keep the
+    stored done.
     """
 
     def __init__(
