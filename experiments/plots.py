@@ -311,8 +311,7 @@ def study_curves(rows: list[dict], group: str, path: Path, metric: str = "win_ra
     """Per ``row[group]`` (a method, a config), ``metric`` over env steps across its runs'
     ``metrics.jsonl``: the IQM and its 95 % bootstrap band at every evaluation all of them
     reached."""
-    import json
-
+    from experiments.rundir import read_history
     from experiments.stats import aggregate
 
     runs: dict[str, list[Path]] = {}
@@ -321,10 +320,7 @@ def study_curves(rows: list[dict], group: str, path: Path, metric: str = "win_ra
 
     fig, ax = plt.subplots(figsize=(6, 3.6))
     for method, dirs in runs.items():
-        histories = [
-            [json.loads(line) for line in (d / "metrics.jsonl").read_text().splitlines()]
-            for d in dirs
-        ]
+        histories = [read_history(d) for d in dirs]
         steps = sorted(set.intersection(*({r["env_steps"] for r in h} for h in histories)))
         if not steps:
             continue

@@ -68,6 +68,23 @@ def read_json(path: Path) -> Any:
         raise ConfigError(f"cannot read {str(path)!r}: {exc}") from None
 
 
+def read_history(run_dir: Path) -> list[dict]:
+    """A run's metrics rows (``metrics.jsonl``), one per evaluation, in order."""
+    lines = (Path(run_dir) / "metrics.jsonl").read_text().splitlines()
+    return [json.loads(line) for line in lines]
+
+
+def sweep_histories(results: Path) -> list[tuple[dict, list[dict]]]:
+    """Each row of a study's results file with its run's metrics rows, for the scripts that
+    read more of a run than its summary kept; a run directory not on this machine stops them
+    with a one-line message naming it."""
+    rows = read_json(results)["rows"]
+    for row in rows:
+        if not (Path(row["run_dir"]) / "metrics.jsonl").is_file():
+            raise SystemExit(f"{results}: run directory {row['run_dir']} is not on this machine")
+    return [(row, read_history(row["run_dir"])) for row in rows]
+
+
 def append_jsonl(path: Path, row: dict) -> None:
     with path.open("a") as f:
         f.write(json.dumps(row, default=_jsonable) + "\n")

@@ -20,7 +20,7 @@ import sys
 from pathlib import Path
 
 from experiments.evaluate_neural import steps_to_success
-from experiments.rundir import write_json
+from experiments.rundir import sweep_histories, write_json
 from experiments.stats import aggregate, cell
 
 READINGS = {"steps_to_train_success_0_9": "train_success", "steps_to_eval_success_0_9": "win_rate"}
@@ -30,11 +30,7 @@ OUT = Path("docs/results/steps_to_success.json")
 def study(path: Path) -> dict:
     """Per method: each seed's steps by both readings, and their aggregates."""
     runs: dict[str, dict[str, list]] = {}
-    for row in json.loads(path.read_text())["rows"]:
-        history_file = Path(row["run_dir"]) / "metrics.jsonl"
-        if not history_file.is_file():
-            raise SystemExit(f"{path}: run directory {row['run_dir']} is not on this machine")
-        history = [json.loads(line) for line in history_file.read_text().splitlines()]
+    for row, history in sweep_histories(path):
         method = runs.setdefault(row["method"], {name: [] for name in READINGS})
         for name, key in READINGS.items():
             method[name].append(steps_to_success(history, key, 0.9))

@@ -17,7 +17,7 @@ import json
 import sys
 from pathlib import Path
 
-from experiments.rundir import write_json
+from experiments.rundir import sweep_histories, write_json
 from experiments.stats import aggregate
 
 STEPS = (40_000, 100_000, 200_000)
@@ -27,11 +27,8 @@ OUT = Path("docs/results/train_returns.json")
 def study(path: Path) -> dict:
     """Per env steps: each seed's return, in the sweep's row order, and their aggregate."""
     returns: dict[str, list] = {str(n): [] for n in STEPS}
-    for row in json.loads(path.read_text())["rows"]:
-        history_file = Path(row["run_dir"]) / "metrics.jsonl"
-        if not history_file.is_file():
-            raise SystemExit(f"{path}: run directory {row['run_dir']} is not on this machine")
-        at = {r["env_steps"]: r["train_return_env"] for r in map(json.loads, history_file.open())}
+    for _, history in sweep_histories(path):
+        at = {r["env_steps"]: r["train_return_env"] for r in history}
         for n in STEPS:
             if n in at:
                 returns[str(n)].append(at[n])
