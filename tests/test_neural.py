@@ -79,6 +79,15 @@ def fill_buffer(
     return buffer
 
 
+def sample_with_rows(buffer: IntrinsicReplayBuffer, n: int, seed: int):
+    """The rows SB3 picks for ``buffer.sample(n)`` (drawn first from numpy's global RNG, so
+    the same seed replays them), and the samples."""
+    np.random.seed(seed)
+    rows = np.random.randint(0, buffer.size(), size=n)
+    np.random.seed(seed)
+    return rows, buffer.sample(n)
+
+
 def test_intrinsic_reward_is_computed_at_sample_time_from_the_current_posterior():
     world, h = arena_hierarchy(codes=4, beta=0.5)
     buffer = fill_buffer(h, CodeConditionedEnv(world, h), 50)
@@ -197,10 +206,7 @@ def test_hindsight_with_a_goal_seeing_worker_relabels_with_any_point_reached_lat
     world.max_episode_steps = 10
     env = CodeConditionedEnv(world, h)
     buffer = fill_buffer(h, env, 40, relabel_ratio=1.0)  # 4 finished episodes of 10
-    np.random.seed(0)
-    rows = np.random.randint(0, buffer.size(), size=64)
-    np.random.seed(0)
-    samples = buffer.sample(64)
+    rows, samples = sample_with_rows(buffer, 64, seed=0)
     codes = samples.observations["code"].view(-1).numpy().astype(np.int64)
     np.testing.assert_array_equal(codes, samples.next_observations["code"].view(-1).numpy())
     goals = samples.observations["desired_goal"].numpy()
@@ -231,10 +237,7 @@ def test_hindsight_charges_the_action_penalty_of_the_stored_action():
     charged = TrainingReward(world, action_penalty=0.5)
     buffer = fill_buffer(h, CodeConditionedEnv(charged, h), 40, relabel_ratio=1.0)
     buffer.use_world(charged, 0.5)
-    np.random.seed(0)
-    rows = np.random.randint(0, buffer.size(), size=64)
-    np.random.seed(0)
-    samples = buffer.sample(64)
+    rows, samples = sample_with_rows(buffer, 64, seed=0)
     goals = samples.observations["desired_goal"].numpy()
     for row, goal, reward in zip(rows, goals, samples.rewards.view(-1).numpy(), strict=True):
         goal_term = float(world.compute_reward(buffer.next_achieved[row, 0], goal, None))
@@ -256,10 +259,7 @@ def test_hindsight_of_a_code_only_worker_relabels_with_training_goals_reached_la
     for start in (0, 10, 20, 30):
         buffer._mark_reached(start, 10, 0)
     assert buffer.reached[:, 0].tolist()[:40] == [0] * 4 + [-1] * 16 + [1] * 6 + [-1] * 14
-    np.random.seed(1)
-    rows = np.random.randint(0, buffer.size(), size=128)
-    np.random.seed(1)
-    samples = buffer.sample(128)
+    rows, samples = sample_with_rows(buffer, 128, seed=1)
     codes = samples.observations["code"].view(-1).numpy().astype(np.int64)
     rewards = samples.rewards.view(-1).numpy()
     first = buffer.observations["observation"][rows - rows % 10, 0]
@@ -286,10 +286,7 @@ def test_hindsight_of_a_code_only_worker_can_relabel_with_any_training_goal():
     buffer.use_world(dense)
     targets = np.array([[0.2, 0.0], [-0.2, 0.0], [0.0, 0.2]])  # none of them reached
     buffer.set_targets(targets, world.is_success)
-    np.random.seed(2)
-    rows = np.random.randint(0, buffer.size(), size=128)
-    np.random.seed(2)
-    samples = buffer.sample(128)
+    rows, samples = sample_with_rows(buffer, 128, seed=2)
     codes = samples.observations["code"].view(-1).numpy().astype(np.int64)
     rewards = samples.rewards.view(-1).numpy()
     first = buffer.observations["observation"][rows - rows % 10, 0]
