@@ -164,3 +164,13 @@ class NeuralParams(CoreParams):
         "reward makes informative",
     )
     worker_goal: bool = param(False, "also show the goal to the worker (off, as in the paper)")
+    goal_dropout: float = param(
+        0.0,
+        "a goal-seeing worker: the share of its exploring episodes and of its sampled "
+        "transitions in which the goal is hidden from it, so the code alone must name the "
+        "goal (a sampled one takes a training goal at random, its code and its reward "
+        "recomputed, as code_hindsight any): the codes then mean a motion on their own while "
+        "the goal still refines it (needs worker_goal and standardize_inputs); 0: off",
+        low=0.0,
+        high=1.0,
+    )

@@ -45,7 +45,9 @@ class StepInfo(dict):
 
 class StandardizedInputs(CombinedExtractor):
     """SB3's own dict-observation extractor, each key with statistics standardised first
-    (:mod:`agents.inputs`); passed as the policy's ``features_extractor_class``."""
+    (:mod:`agents.inputs`); passed as the policy's ``features_extractor_class``. A
+    ``goal_seen`` of 0 (``goal_dropout``) zeroes the standardised goal: the worker then acts
+    on its observation and code alone."""
 
     def __init__(self, observation_space: spaces.Dict, stats: InputStats) -> None:
         super().__init__(observation_space)
@@ -58,9 +60,10 @@ class StandardizedInputs(CombinedExtractor):
         )
 
     def forward(self, observations: dict) -> torch.Tensor:
-        return super().forward(
-            {k: self.inputs[k](v) if k in self.inputs else v for k, v in observations.items()}
-        )
+        inputs = {k: self.inputs[k](v) if k in self.inputs else v for k, v in observations.items()}
+        if "goal_seen" in inputs:
+            inputs["desired_goal"] = inputs["desired_goal"] * inputs["goal_seen"]
+        return super().forward(inputs)
 
 
 class TerminalHerReplayBuffer(HerReplayBuffer):
@@ -101,6 +104,8 @@ class CodeConditionedEnv(gym.Wrapper):
         keys = {"observation": inner["observation"], "code": spaces.Discrete(p.codes)}
         if p.worker_goal:
             keys["desired_goal"] = inner["desired_goal"]
+        if p.goal_dropout:  # 1: the worker sees the goal; 0: hidden, the code alone names it
+            keys["goal_seen"] = spaces.Box(0.0, 1.0, (1,), np.float32)
         self.observation_space = spaces.Dict(keys)
         self.finished: list[Episode] = []
         self._obs: dict = {}
@@ -111,6 +116,8 @@ class CodeConditionedEnv(gym.Wrapper):
         out = {"observation": obs["observation"], "code": self._code}
         if self.hierarchy.params.worker_goal:
             out["desired_goal"] = obs["desired_goal"]
+        if self.hierarchy.params.goal_dropout:
+            out["goal_seen"] = np.array([self._goal_seen], dtype=np.float32)
         return out
 
     def reset(self, *, seed: int | None = None, options: dict | None = None):
@@ -125,6 +132,12 @@ class CodeConditionedEnv(gym.Wrapper):
         else:
             self._code = int(forced)
         self._prev_code = self._code
+        if not h.params.goal_dropout:
+            self._goal_seen = 1.0
+        elif self.explore:
+            self._goal_seen = float(self.np_random.uniform() >= h.params.goal_dropout)
+        else:  # evaluation shows the goal unless asked to drive the code alone
+            self._goal_seen = 0.0 if (options or {}).get("hide_goal") else 1.0
         self._seg = Segment(x, self._code)
         goal = np.asarray(obs["desired_goal"]).copy()
         self._episode = Episode(goal, False, 0, returns={"env": 0.0, "planner": 0.0})
@@ -366,31 +379,40 @@ class IntrinsicReplayBuffer(DictReplayBuffer):
         codes = self.codes[pos, e].copy()
         env_reward = self.env_rewards[pos, e].astype(np.float64)
         h = self.hierarchy
-        relabel = np.random.uniform(size=len(pos)) < self.relabel_ratio
-        relabel &= self.ep_length[pos, e] > 0
+        finished = self.ep_length[pos, e] > 0
+        relabel = (np.random.uniform(size=len(pos)) < self.relabel_ratio) & finished
+        hidden = np.zeros(len(pos), dtype=bool)
+        if h is not None and h.params.goal_dropout:
+            hidden = (np.random.uniform(size=len(pos)) < h.params.goal_dropout) & finished
+            relabel |= hidden
         if h is not None and relabel.any():
             rows = np.flatnonzero(relabel)
             rows, codes[rows], env_reward[rows], goals, reached = self._hindsight(
-                rows, pos[rows], e[rows]
+                rows, pos[rows], e[rows], hidden[rows]
             )
             relabel[:] = False
             relabel[rows] = True
             samples = self._with_codes(samples, codes, relabel, goals, rows, reached)
+        if h is not None and h.params.goal_dropout:
+            samples = self._with_goal_seen(samples, hidden)
         reward = env_reward + self.planner_terms(pos, e)
         if h is not None and h.params.beta != 0.0:
             reward = reward + h.params.beta * h.intrinsic_reward(self.snippets[pos, e], codes)
         rewards = torch.as_tensor(reward, dtype=torch.float32, device=self.device).view(-1, 1)
         return samples._replace(rewards=rewards)
 
-    def _hindsight(self, rows: np.ndarray, pos: np.ndarray, e: np.ndarray):
+    def _hindsight(self, rows: np.ndarray, pos: np.ndarray, e: np.ndarray, hidden: np.ndarray):
         """For transitions (pos, e) (``rows`` of the batch): the rows that relabel, with their
-        code, env reward and goal."""
+        code, env reward and goal. ``hidden`` rows (``goal_dropout``) take a training goal at
+        random: with the goal hidden, only a training goal's code names what to reach."""
         h = self.hierarchy
         start, length = self.ep_start[pos, e], self.ep_length[pos, e]
         first_obs = self.observations["observation"][start, e].reshape(len(pos), -1)
         if h.params.worker_goal:  # any point reached later: HER's future strategy
             offset = np.random.randint((pos - start) % self.buffer_size, length)
             goals = self.next_achieved[(start + offset) % self.buffer_size, e].astype(np.float64)
+            if hidden.any():
+                goals[hidden] = self.targets[np.random.randint(len(self.targets), size=hidden.sum())]
         else:  # a training goal: one reached later, or any (``code_hindsight``)
             if h.params.code_hindsight == "any" and len(self.targets):
                 target = np.random.randint(len(self.targets), size=len(pos))
@@ -430,6 +452,17 @@ class IntrinsicReplayBuffer(DictReplayBuffer):
             observations=relabelled(samples.observations),
             next_observations=relabelled(samples.next_observations),
             dones=dones,
+        )
+
+    @staticmethod
+    def _with_goal_seen(samples, hidden: np.ndarray):
+        """The samples with ``goal_seen`` 0 in the ``hidden`` rows and 1 in the others, in both
+        observations, whatever the episode that stored them showed its worker."""
+        seen = samples.observations["goal_seen"]
+        flag = torch.as_tensor(~hidden, dtype=seen.dtype, device=seen.device).view(seen.shape)
+        return samples._replace(
+            observations={**samples.observations, "goal_seen": flag},
+            next_observations={**samples.next_observations, "goal_seen": flag},
         )
 
     def recent(self, n: int, batch: int, rng: np.random.Generator):

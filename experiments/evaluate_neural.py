@@ -53,16 +53,21 @@ def greedy(
     goals: list | None = None,
     code: int | None = None,
     seeds: list[int] | None = None,
+    hide_goal: bool = False,
 ) -> list[Episode]:
     """Deterministic episodes, per goal (default: the training goals) one per reset seed in
     ``seeds`` (default: one, the first evaluation draw); ``code`` forces the worker's code
-    instead of the master's choice. Episodes come goal-major: goal 0's seeds, goal 1's, ..."""
+    instead of the master's choice, ``hide_goal`` hides the goal from a worker trained with
+    ``goal_dropout``. Episodes come goal-major: goal 0's seeds, goal 1's, ..."""
     env = run.eval_env
     world: MultiGoalEnv = env.unwrapped
+    options = {"hide_goal": True} if hide_goal else {}
+    if code is not None:
+        options["code"] = code
     episodes = []
     for goal in world.train_goals if goals is None else goals:
         for seed in seeds or eval_seeds(run)[:1]:
-            episodes.append(_episode(run, env, world, goal, code, seed))
+            episodes.append(_episode(run, env, world, goal, options, seed))
     return episodes
 
 
@@ -71,11 +76,8 @@ def evaluation(run: NeuralRun, goals: list | None = None) -> list[Episode]:
     return greedy(run, goals, seeds=eval_seeds(run))
 
 
-def _episode(run: NeuralRun, env, world: MultiGoalEnv, goal, code: int | None, seed: int):
-    options = reset_options(world, goal)
-    if code is not None:
-        options["code"] = code
-    obs, _ = env.reset(seed=seed, options=options)
+def _episode(run: NeuralRun, env, world: MultiGoalEnv, goal, options: dict, seed: int):
+    obs, _ = env.reset(seed=seed, options={**reset_options(world, goal), **options})
     positions = []  # the flat run's path (the hierarchy's wrapper keeps its own)
     if not run.hierarchical:
         positions.append(np.asarray(obs["achieved_goal"]).copy())
@@ -177,12 +179,15 @@ def steps_to_success(history: list[dict], key: str, level: float) -> int | None:
 def fingertip_table(run: NeuralRun) -> dict:
     """On the hand: how far each fingertip travels per episode when the worker is driven by
     each code in turn (every training goal, code forced), so every code gets a row, not only
-    the ones the master picks. Empty elsewhere."""
+    the ones the master picks; a worker trained with ``goal_dropout`` is driven with the goal
+    hidden (what the code means on its own: a goal-seeing worker follows the goal whatever
+    the code). Empty elsewhere."""
     if run.config.world != "hand" or not run.hierarchical:
         return {}
     from envs.hand import FINGERS
 
-    forced = [ep for c in range(run.config.codes) for ep in greedy(run, code=c)]
+    hide = run.config.goal_dropout > 0
+    forced = [ep for c in range(run.config.codes) for ep in greedy(run, code=c, hide_goal=hide)]
     motion = fingertip_motion(
         [ep.positions for ep in forced], [ep.codes for ep in forced], run.config.codes
     )
@@ -193,4 +198,5 @@ def fingertip_table(run: NeuralRun) -> dict:
         "fingertip_motion_m_per_code": motion.tolist(),
         "dominant_finger_per_code": dominant,
         "distinct_dominant_fingers": len(set(dominant)),
+        "fingertip_motion_goal_hidden": hide,
     }

@@ -57,7 +57,7 @@ class EpisodeLog(gym.Wrapper):
         set_generator_states(self.env, state["now"])
 
 
-WRAPPER_FIELDS = ("_tokens", "_obs", "_t", "_code", "_prev_code")
+WRAPPER_FIELDS = ("_tokens", "_obs", "_t", "_code", "_prev_code", "_goal_seen")
 MONITOR_FIELDS = ("rewards", "needs_reset", "total_steps")
 MODEL_FIELDS = ("_last_obs", "_last_original_obs", "_last_episode_starts")
 

@@ -262,6 +262,11 @@ class NeuralConfig(NeuralParams):
             raise ConfigError(
                 f"steps ({self.steps}) must be a multiple of eval_every ({self.eval_every})"
             )
+        if self.goal_dropout and not (self.worker_goal and self.standardize_inputs):
+            raise ConfigError(
+                "goal_dropout hides the goal of a goal-seeing worker in its standardised "
+                "inputs: set worker_goal and standardize_inputs too, or goal_dropout 0"
+            )
 
     def world_settings(self) -> WorldSettings:
         physics = {"mass": self.mass_scale, "damping": self.damping_scale, "gear": self.gear_scale}

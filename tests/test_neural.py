@@ -304,6 +304,63 @@ def test_hindsight_of_a_code_only_worker_can_relabel_with_any_training_goal():
     assert (codes != buffer.codes[rows, 0]).any()
 
 
+def test_goal_dropout_hides_the_goal_from_the_worker_and_names_it_by_a_training_goals_code():
+    """``goal_dropout``: an exploring episode hides the goal at that share (evaluation only
+    when asked), the extractor then zeroes the standardised goal, and a hidden sampled row
+    takes a training goal at random with its code and reward; a shown row keeps its own."""
+    from agents.inputs import InputStats
+    from agents.sb3 import StandardizedInputs
+
+    world, h = arena_hierarchy(codes=4, beta=0.0, worker_goal=True, goal_dropout=1.0)
+    explore, evaluate = CodeConditionedEnv(world, h), CodeConditionedEnv(world, h, explore=False)
+    assert explore.reset(seed=0)[0]["goal_seen"] == 0.0
+    assert evaluate.reset(seed=0)[0]["goal_seen"] == 1.0
+    assert evaluate.reset(seed=0, options={"hide_goal": True})[0]["goal_seen"] == 0.0
+    stats = InputStats(
+        {"observation": np.zeros(4), "desired_goal": np.zeros(2)},
+        {"observation": np.ones(4), "desired_goal": np.full(2, 0.1)},
+    )
+    extractor = StandardizedInputs(explore.observation_space, stats)
+
+    def features(goal: list[float], seen: float) -> torch.Tensor:
+        obs = {
+            "observation": torch.zeros(1, 4),
+            "code": torch.eye(4)[None, 1],
+            "desired_goal": torch.tensor([goal]),
+            "goal_seen": torch.tensor([[seen]]),
+        }
+        return extractor(obs)
+
+    torch.testing.assert_close(features([0.3, -0.2], 0.0), features([-0.1, 0.1], 0.0))
+    assert not torch.equal(features([0.3, -0.2], 1.0), features([-0.1, 0.1], 1.0))
+
+    h.params.goal_dropout = 0.5
+    world.max_episode_steps = 10
+    buffer = fill_buffer(h, CodeConditionedEnv(world, h), 40)  # no HER: shown rows keep theirs
+    targets = np.array([[0.2, 0.0], [-0.2, 0.0], [0.0, 0.2]])
+    buffer.set_targets(targets, world.is_success)
+    rows, samples = sample_with_rows(buffer, 256, seed=1)
+    seen = samples.observations["goal_seen"].view(-1).numpy()
+    np.testing.assert_array_equal(seen, samples.next_observations["goal_seen"].view(-1).numpy())
+    assert 0.3 < seen.mean() < 0.7
+    codes = samples.observations["code"].view(-1).numpy().astype(np.int64)
+    goals = samples.observations["desired_goal"].numpy()
+    rewards = samples.rewards.view(-1).numpy()
+    first = buffer.observations["observation"][rows - rows % 10, 0]
+    drawn = set()
+    for i, row in enumerate(rows):
+        if seen[i]:
+            assert codes[i] == buffer.codes[row, 0]
+            np.testing.assert_array_equal(goals[i], buffer.observations["desired_goal"][row, 0])
+            continue
+        (goal,) = np.flatnonzero(np.all(np.isclose(targets, goals[i]), axis=1))
+        assert codes[i] == h.codes_for(h.start_inputs(first[i : i + 1], targets[goal][None]))[0]
+        expected = float(world.compute_reward(buffer.next_achieved[row, 0], targets[goal], None))
+        assert rewards[i] == pytest.approx(expected + buffer.planner_terms(row, 0))
+        drawn.add(int(goal))
+    assert drawn == {0, 1, 2}
+
+
 def test_hindsight_skips_the_running_episode():
     world, h = arena_hierarchy(codes=4, beta=0.0)
     world.max_episode_steps = 100

@@ -10,7 +10,7 @@ import torch
 
 from experiments import train_neural
 from experiments.cli import main
-from experiments.config import from_dict
+from experiments.config import ConfigError, from_dict
 
 TINY = [
     "--steps",
@@ -88,9 +88,14 @@ def rows_without_clock(run_dir) -> list[dict]:
         {"world": "point-maze", "train_goals": [[1, 3], [3, 1]]},
         {"world": "point-maze", "train_goals": [[1, 3], [3, 1]], "method": "flat_her"},
         {"world": "point-maze", "train_goals": [[1, 3], [3, 1]], "code_mode": "reselect"},
-        {"world": "point-arena", "standardize_inputs": True},
+        {
+            "world": "point-arena",
+            "standardize_inputs": True,
+            "worker_goal": True,
+            "goal_dropout": 0.5,
+        },
     ],
-    ids=["arena", "maze", "maze-flat", "maze-reselect", "arena-standardized"],
+    ids=["arena", "maze", "maze-flat", "maze-reselect", "arena-standardized-goal-dropout"],
 )
 def test_interrupted_run_resumes_to_the_uninterrupted_numbers(tmp_path, world):
     """Stopped mid-episode at step 500 and resumed, every metrics row (start noise on, the
@@ -223,6 +228,16 @@ def test_same_seed_gives_identical_metrics(tmp_path):
         summary.pop("wall_clock_s")
         summaries.append((summary, (out / "metrics.jsonl").read_text()))
     assert summaries[0] == summaries[1]
+
+
+@pytest.mark.parametrize(
+    "overrides",
+    [{"goal_dropout": 0.5}, {"goal_dropout": 0.5, "worker_goal": True}],
+    ids=["code-only", "unstandardised"],
+)
+def test_goal_dropout_needs_a_goal_seeing_standardised_worker(overrides):
+    with pytest.raises(ConfigError, match="goal_dropout"):
+        tiny_config(**{"standardize_inputs": "worker_goal" not in overrides, **overrides})
 
 
 @pytest.mark.parametrize("method", ["ihrl", "flat_her"])
