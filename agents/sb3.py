@@ -412,7 +412,8 @@ class IntrinsicReplayBuffer(DictReplayBuffer):
             offset = np.random.randint((pos - start) % self.buffer_size, length)
             goals = self.next_achieved[(start + offset) % self.buffer_size, e].astype(np.float64)
             if hidden.any():
-                goals[hidden] = self.targets[np.random.randint(len(self.targets), size=hidden.sum())]
+                drawn = np.random.randint(len(self.targets), size=hidden.sum())
+                goals[hidden] = self.targets[drawn]
         else:  # a training goal: one reached later, or any (``code_hindsight``)
             if h.params.code_hindsight == "any" and len(self.targets):
                 target = np.random.randint(len(self.targets), size=len(pos))
