@@ -16,9 +16,12 @@ from envs.grid import GridMaze
 from envs.point import PointArena
 
 
-def arena_hierarchy(**overrides) -> tuple[PointArena, Hierarchy]:
+def arena_hierarchy(seed: int = 0, **overrides) -> tuple[PointArena, Hierarchy]:
+    """A small arena hierarchy whose networks start the same in every run of a test (they
+    draw from torch's global RNG, which training seeds and a test must too)."""
     world = PointArena(max_episode_steps=30)
-    return world, Hierarchy(world, NeuralParams(**overrides), seed=0)
+    torch.manual_seed(seed)
+    return world, Hierarchy(world, NeuralParams(**overrides), seed=seed)
 
 
 def test_code_is_in_the_worker_observation_and_wrapper_passes_check_env():
@@ -70,6 +73,7 @@ def fill_buffer(
     )
     buffer.hierarchy = h
     buffer.use_world(env.env)
+    vec.action_space.seed(0)  # the same random actions in every run of a test
     obs = vec.reset()
     for _ in range(n):
         action = np.array([vec.action_space.sample()])
@@ -372,10 +376,13 @@ def test_hindsight_skips_the_running_episode():
 
 
 def test_master_segment_return_holds_the_posterior_term_the_worker_is_paid():
-    world, h = arena_hierarchy(codes=4, beta=0.5, master_gamma=0.9)
+    # seeded networks and actions: the bonus is clipped at 0, and some untrained posteriors
+    # rate a random path's code above the prior at every step (unseeded, this test was flaky)
+    world, h = arena_hierarchy(seed=1, codes=4, beta=0.5, master_gamma=0.9)
     world.max_episode_steps = 12
     env = CodeConditionedEnv(world, h)
     env.reset(seed=0)
+    env.action_space.seed(0)
     env_rewards, done = [], False
     while not done:
         _, _, term, trunc, info = env.step(env.action_space.sample())
