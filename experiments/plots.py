@@ -189,7 +189,8 @@ def fingertip_table(summary: dict, path: Path) -> None:
 
 
 def hand_frames(training, fig_dir: Path, frames: int = 5) -> None:
-    """A strip of rendered frames per code: the hand driven by that code to a training goal."""
+    """A strip of rendered frames per code: the hand driven by that code to a training goal
+    (hidden from a worker trained with ``goal_dropout``, as in the fingertip table)."""
     from dataclasses import replace
 
     from agents.sb3 import CodeConditionedEnv
@@ -201,7 +202,8 @@ def hand_frames(training, fig_dir: Path, frames: int = 5) -> None:
         env = CodeConditionedEnv(world, training.hierarchy, explore=False)
         for c in range(training.config.codes):
             goal = world.train_goals[c % len(world.train_goals)]
-            obs, _ = env.reset(seed=0, options={"goal": goal, "code": c})
+            hide = training.config.goal_dropout > 0
+            obs, _ = env.reset(seed=0, options={"goal": goal, "code": c, "hide_goal": hide})
             images, done = [world.render()], False
             while not done:
                 action, _ = training.model.predict(obs, deterministic=True)
