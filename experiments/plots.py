@@ -200,9 +200,9 @@ def hand_frames(training, fig_dir: Path, frames: int = 5) -> None:
         settings = replace(training.config.world_settings(), render_mode="rgb_array")
         world = make_world(settings)
         env = CodeConditionedEnv(world, training.hierarchy, explore=False)
+        hide = training.config.goal_dropout > 0
         for c in range(training.config.codes):
             goal = world.train_goals[c % len(world.train_goals)]
-            hide = training.config.goal_dropout > 0
             obs, _ = env.reset(seed=0, options={"goal": goal, "code": c, "hide_goal": hide})
             images, done = [world.render()], False
             while not done:
