@@ -87,6 +87,27 @@ def test_hand_smoke_run_writes_a_complete_run_directory(tmp_path):
     assert (out / "trajectories.rrd").stat().st_size > 0
 
 
+def test_goal_dropout_worker_has_its_codes_driven_with_the_goal_hidden(tmp_path):
+    """A worker trained with goal dropout: the fingertip table says it hid the goal, and with
+    the goal hidden a forced code moves the hand the same way whatever the goal (the hand's
+    reset has no noise), where shown goals change its actions."""
+    from experiments.evaluate_neural import greedy
+    from experiments.train_neural import load_run
+
+    out = tmp_path / "hand"
+    argv = ["train", "hand", "--steps", "1000", "--eval-every", "500", "--learning-starts", "200"]
+    argv += ["--net-arch", "32", "32", "--batch-size", "64", "--out", str(out), "--no-progress"]
+    argv += ["--worker-goal", "--standardize-inputs", "--goal-dropout", "0.5"]
+    assert main(argv) == 0
+    assert json.loads((out / "metrics.json").read_text())["fingertip_motion_goal_hidden"]
+    run = load_run(out)
+    hidden = [np.asarray(ep.positions) for ep in greedy(run, code=0, hide_goal=True)]
+    shown = [np.asarray(ep.positions) for ep in greedy(run, code=0)]
+    for path in hidden[1:]:
+        np.testing.assert_array_equal(path, hidden[0])
+    assert any(not np.array_equal(path, shown[0]) for path in shown[1:])
+
+
 def test_hand_bad_codes_exit_2(tmp_path, refused):
     out = tmp_path / "r"
     refused(["train", "hand", "--codes", "0", "--out", str(out)], "codes must be >= 1", out)
