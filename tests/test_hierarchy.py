@@ -204,6 +204,24 @@ def test_a_config_based_on_another_says_only_what_it_changes(tmp_path):
     assert "base" not in load_toml(again)
 
 
+def shipped_configs() -> list:
+    from experiments.config import CONFIG_DIR
+
+    return sorted(CONFIG_DIR.glob("*.toml"))
+
+
+@pytest.mark.parametrize("path", shipped_configs(), ids=lambda p: p.stem)
+def test_every_shipped_config_builds(path):
+    """Each shipped config, merged with its base, passes every field's check and its class's
+    cross-field validation (a neural config names its world, a grid one does not)."""
+    from experiments.config import build_config, load_toml
+    from experiments.settings import NeuralConfig
+
+    neural = "world" in load_toml(path)
+    config = build_config(NeuralConfig if neural else GridConfig, path, None)
+    assert config.codes >= 1
+
+
 @pytest.mark.parametrize(
     "text, words",
     [
