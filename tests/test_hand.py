@@ -63,11 +63,13 @@ def test_fingertip_motion_counts_each_fingers_travel_under_its_code():
     np.testing.assert_allclose(table[0], 0)
 
 
+TINY_RUN = ["--steps", "1000", "--eval-every", "500", "--learning-starts", "200"]
+TINY_RUN += ["--net-arch", "32", "32", "--batch-size", "64", "--no-progress"]
+
+
 def test_hand_smoke_run_writes_a_complete_run_directory(tmp_path):
     out = tmp_path / "hand"
-    argv = ["train", "hand", "--steps", "1000", "--eval-every", "500", "--learning-starts", "200"]
-    argv += ["--net-arch", "32", "32", "--batch-size", "64", "--out", str(out), "--no-progress"]
-    assert main(argv) == 0
+    assert main(["train", "hand", *TINY_RUN, "--out", str(out)]) == 0
     summary = json.loads((out / "metrics.json").read_text())
     motion = np.array(summary["fingertip_motion_m_per_code"])
     assert motion.shape == (4, 5) and np.all(motion >= 0)
@@ -95,10 +97,8 @@ def test_goal_dropout_worker_has_its_codes_driven_with_the_goal_hidden(tmp_path)
     from experiments.train_neural import load_run
 
     out = tmp_path / "hand"
-    argv = ["train", "hand", "--steps", "1000", "--eval-every", "500", "--learning-starts", "200"]
-    argv += ["--net-arch", "32", "32", "--batch-size", "64", "--out", str(out), "--no-progress"]
-    argv += ["--worker-goal", "--standardize-inputs", "--goal-dropout", "0.5"]
-    assert main(argv) == 0
+    dropout = ["--worker-goal", "--standardize-inputs", "--goal-dropout", "0.5"]
+    assert main(["train", "hand", *TINY_RUN, *dropout, "--out", str(out)]) == 0
     assert json.loads((out / "metrics.json").read_text())["fingertip_motion_goal_hidden"]
     run = load_run(out)
     hidden = [np.asarray(ep.positions) for ep in greedy(run, code=0, hide_goal=True)]
