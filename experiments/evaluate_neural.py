@@ -176,17 +176,23 @@ def steps_to_success(history: list[dict], key: str, level: float) -> int | None:
     return next((row["env_steps"] for row in history if row[key] >= level), None)
 
 
+def forced_codes_hide_goal(config: NeuralConfig) -> bool:
+    """Whether a forced code drives the worker with the goal hidden: a worker trained with
+    ``goal_dropout`` can act on its code alone, and with the goal shown it follows the goal
+    whatever the code (the fingertip table and the hand's frames)."""
+    return config.goal_dropout > 0
+
+
 def fingertip_table(run: NeuralRun) -> dict:
     """On the hand: how far each fingertip travels per episode when the worker is driven by
     each code in turn (every training goal, code forced), so every code gets a row, not only
-    the ones the master picks; a worker trained with ``goal_dropout`` is driven with the goal
-    hidden (what the code means on its own: a goal-seeing worker follows the goal whatever
-    the code). Empty elsewhere."""
+    the ones the master picks; the goal hidden where :func:`forced_codes_hide_goal`. Empty
+    elsewhere."""
     if run.config.world != "hand" or not run.hierarchical:
         return {}
     from envs.hand import FINGERS
 
-    hide = run.config.goal_dropout > 0
+    hide = forced_codes_hide_goal(run.config)
     forced = [ep for c in range(run.config.codes) for ep in greedy(run, code=c, hide_goal=hide)]
     motion = fingertip_motion(
         [ep.positions for ep in forced], [ep.codes for ep in forced], run.config.codes

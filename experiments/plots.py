@@ -190,17 +190,18 @@ def fingertip_table(summary: dict, path: Path) -> None:
 
 def hand_frames(training, fig_dir: Path, frames: int = 5) -> None:
     """A strip of rendered frames per code: the hand driven by that code to a training goal
-    (hidden from a worker trained with ``goal_dropout``, as in the fingertip table)."""
+    (hidden where the fingertip table hides it)."""
     from dataclasses import replace
 
     from agents.sb3 import CodeConditionedEnv
+    from experiments.evaluate_neural import forced_codes_hide_goal
     from experiments.worlds import make_world
 
     try:
         settings = replace(training.config.world_settings(), render_mode="rgb_array")
         world = make_world(settings)
         env = CodeConditionedEnv(world, training.hierarchy, explore=False)
-        hide = training.config.goal_dropout > 0
+        hide = forced_codes_hide_goal(training.config)
         for c in range(training.config.codes):
             goal = world.train_goals[c % len(world.train_goals)]
             obs, _ = env.reset(seed=0, options={"goal": goal, "code": c, "hide_goal": hide})

@@ -232,12 +232,15 @@ def test_same_seed_gives_identical_metrics(tmp_path):
 
 @pytest.mark.parametrize(
     "overrides",
-    [{"goal_dropout": 0.5}, {"goal_dropout": 0.5, "worker_goal": True}],
+    [
+        {"goal_dropout": 0.5, "standardize_inputs": True},
+        {"goal_dropout": 0.5, "worker_goal": True},
+    ],
     ids=["code-only", "unstandardised"],
 )
 def test_goal_dropout_needs_a_goal_seeing_standardised_worker(overrides):
     with pytest.raises(ConfigError, match="goal_dropout"):
-        tiny_config(**{"standardize_inputs": "worker_goal" not in overrides, **overrides})
+        tiny_config(**overrides)
 
 
 @pytest.mark.parametrize("method", ["ihrl", "flat_her"])
