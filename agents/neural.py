@@ -148,6 +148,8 @@ class Hierarchy:
         self.segments: deque[tuple] = deque(maxlen=params.master_capacity)
         self.decisions: deque[np.ndarray] = deque(maxlen=params.assign_window)
         self.decision_codes: deque[int] = deque(maxlen=params.assign_window)  # -1: none yet
+        # adapting to new goals: the decisions stay the training's (see :meth:`choose_code`)
+        self.keep_assignment = False
 
     # ----------------------------------------------------------------- acting
     @torch.no_grad()
@@ -164,12 +166,17 @@ class Hierarchy:
         ``master_eps``, else (and always when greedy) :meth:`codes_for`. Training episodes
         thus follow exactly the codes evaluation will, and the posterior learns the mapping
         that is evaluated. ``rng`` is the env's own seeded RNG, so an episode replays exactly
-        from its reset seed."""
+        from its reset seed. With ``keep_assignment`` (adapting to a new goal) the decision
+        is not added to the equipartition's recent decisions: a lone goal's decisions would
+        fill them and be split over every code, and every code's meaning with them."""
         if not explore:
             return int(self.codes_for(x[None])[0])
-        self.decisions.append(x)
-        self.decision_codes.append(-1)
-        self.decision_codes[-1] = code = int(self.codes_for(x[None])[0])
+        if self.keep_assignment:
+            code = int(self.codes_for(x[None])[0])
+        else:
+            self.decisions.append(x)
+            self.decision_codes.append(-1)
+            self.decision_codes[-1] = code = int(self.codes_for(x[None])[0])
         if rng.random() < self.master_eps:
             return int(rng.integers(self.params.codes))
         return code

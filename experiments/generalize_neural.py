@@ -4,6 +4,9 @@ The grid's protocol with environment steps as the unit: for each held-out goal, 
 the trained run (loaded from its checkpoint) keeps learning with that goal as its only training
 goal; a greedy episode every ``eval_every`` steps records whether it reaches the goal. The same
 code adapts a hierarchy (master, worker and posterior all keep learning) and the flat baseline.
+The master's equipartition keeps the training's recent decisions (``adapt_keep_assignment``):
+it balances the training goals over the codes, and a lone new goal cannot be balanced against
+itself.
 """
 
 from __future__ import annotations
@@ -26,6 +29,7 @@ def adapt(training, goals: list, config: AdaptConfig) -> list[tuple[int, float]]
     if training.hierarchical:
         training.set_relabel_targets()
     training.hierarchy.master_eps = config.adapt_master_eps
+    training.hierarchy.keep_assignment = config.adapt_keep_assignment
 
     def success() -> float:
         return float(np.mean([ep.success for ep in evaluation(training, goals)]))

@@ -380,6 +380,12 @@ class AdaptConfig:
         low=0.0,
         high=1.0,
     )
+    adapt_keep_assignment: bool = param(
+        True,
+        "the master's equipartition keeps the training's recent decisions while adapting, so "
+        "every code keeps its training goal (off: a lone new goal's decisions replace them and "
+        "are split over every code; the held-out results measured before this option)",
+    )
     mass_scale: float = param(
         1.0,
         "physics transfer (any scale != 1 adapts on the training goals): mass",

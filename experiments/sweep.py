@@ -48,7 +48,9 @@ def neural_trial(job: dict, report=None) -> dict:
     run_dir = trial_dir(job, job["method"])
     _, summary = train_trial(train_neural, config, run_dir, job, report)
     if job["adapt_steps"] > 0:
-        adapt = AdaptConfig(adapt_steps=job["adapt_steps"])
+        adapt = AdaptConfig(
+            adapt_steps=job["adapt_steps"], adapt_keep_assignment=job["adapt_keep_assignment"]
+        )
         result = generalize_neural.run(run_dir, adapt)
         summary["heldout_zero_shot"] = result["zero_shot_success"]
         summary["heldout_after_adapt"] = result["final_success"]
@@ -95,12 +97,15 @@ def grid_row(job: dict, report=None) -> dict:
     }
 
 
-def trial_of(name: str, out: Path, adapt_steps: int, study: str) -> tuple[dict, object]:
+def trial_of(
+    name: str, out: Path, adapt_steps: int, study: str, keep_assignment: bool = True
+) -> tuple[dict, object]:
     """The base job and the trial function of a config's world."""
     base = {"config": name, "out": str(out), "study": study}
     if is_grid_config(name):
         return {**base, "generalize": False, "budget": 1}, grid_row
-    return {**base, "adapt_steps": adapt_steps}, neural_trial
+    adapt = {"adapt_steps": adapt_steps, "adapt_keep_assignment": keep_assignment}
+    return {**base, **adapt}, neural_trial
 
 
 def run(
@@ -111,18 +116,21 @@ def run(
     adapt_steps: int = 10_000,
     engine: Engine | None = None,
     results: Path | None = None,
+    keep_assignment: bool = True,
 ) -> list[dict]:
-    """Every (method, seed) of a config; a grid config trains the tabular hierarchy only."""
+    """Every (method, seed) of a config; a grid config trains the tabular hierarchy only.
+    ``keep_assignment``: the held-out adaptation's ``adapt_keep_assignment``."""
     out = prepare_out_dir(Path(out).resolve())  # trials run elsewhere (Ray: another cwd)
     engine = engine or Engine()
     study = new_study(out, engine)
-    base, trial = trial_of(name, out, adapt_steps, study)
+    base, trial = trial_of(name, out, adapt_steps, study, keep_assignment)
     if trial is grid_row:
         methods = ("ihrl",)
     jobs = [{**base, "method": m, "seed": s} for m in methods for s in range(seeds)]
     started = time.perf_counter()
     rows = run_trials("sweep", jobs, trial, out, engine)
-    write_study(name, out, rows, adapt_steps, time.perf_counter() - started, results)
+    extra = {"adapt_keep_assignment": keep_assignment} if trial is neural_trial else None
+    write_study(name, out, rows, adapt_steps, time.perf_counter() - started, results, extra)
     return rows
 
 

@@ -152,3 +152,25 @@ def test_a_ray_sweep_finds_a_config_and_maze_given_relative_to_the_working_direc
     assert main(["sweep", "corridor.toml", "--seeds", "1", "--out", "study"]) == 0
     rows = json.loads((tmp_path / "study" / "summary.json").read_text())["rows"]
     assert rows[0]["summary"]["train_win_rate"] is not None
+
+
+@pytest.mark.parametrize("keep", [True, False])
+def test_a_neural_sweep_adapts_every_trial_with_the_protocol_it_was_given(
+    monkeypatch, tmp_path, keep
+):
+    """``ihrl sweep --no-adapt-keep-assignment`` reaches each trial's held-out adaptation
+    (the protocol of the results measured before the option)."""
+    from experiments import generalize_neural, sweep
+
+    seen = []
+
+    def adapted(run_dir, config):
+        seen.append((config.adapt_steps, config.adapt_keep_assignment))
+        return {"zero_shot_success": 0.25, "final_success": 0.75}
+
+    monkeypatch.setattr(sweep, "train_trial", lambda *args: (None, {}))
+    monkeypatch.setattr(generalize_neural, "run", adapted)
+    base, trial = sweep.trial_of("point_arena_4goals", tmp_path, 100, "study", keep)
+    row = trial({**base, "method": "ihrl", "seed": 0})
+    assert seen == [(100, keep)]
+    assert row["summary"] == {"heldout_zero_shot": 0.25, "heldout_after_adapt": 0.75}

@@ -555,3 +555,40 @@ def test_assign_memory_keeps_the_mapping_through_a_small_swap_of_values():
 
     assert codes_after_swap(0.0) == [1, 0, 2, 3]
     assert codes_after_swap(0.5) == [0, 1, 2, 3]
+
+
+def test_adapting_keeps_the_training_assignment_of_goals_to_codes():
+    """While adapting to one new goal, its exploring decisions would fill the equipartition's
+    recent decisions and be split over every code, so the training goals (whose codes the
+    hindsight relabelling asks for) lose theirs. With ``keep_assignment`` the decisions stay
+    the training's and so does every goal's code."""
+    world = PointArena()
+    goals = np.stack([world.goal_vector(g) for g in world.goals[::2]])
+    obs_dim = world.observation_space["observation"].shape[0]
+    h = Hierarchy(world, NeuralParams(codes=4), seed=0)
+    h.master_eps = 0.0
+    x = h.start_inputs(np.zeros((64, obs_dim), dtype=np.float32), goals[np.tile(np.arange(4), 16)])
+
+    def values(inputs):  # goal i prefers code i
+        near = ((inputs[:, None, obs_dim : obs_dim + 2] - goals[None]) ** 2).sum(-1).argmin(1)
+        return np.eye(4)[near]
+
+    h.values = values
+    for row in x:
+        h.choose_code(row, explore=True, rng=np.random.default_rng(0))
+    trained = h.codes_for(x[:4])
+    assert sorted(trained.tolist()) == [0, 1, 2, 3]
+    new_goal = h.start_inputs(np.zeros((1, obs_dim), dtype=np.float32), goals[:1] + 0.05)[0]
+
+    def after_adapting(keep: bool) -> np.ndarray:
+        h.keep_assignment = keep
+        window = list(h.decisions)
+        for _ in range(64):
+            h.choose_code(new_goal, explore=True, rng=np.random.default_rng(0))
+        codes = h.codes_for(x[:4])
+        h.decisions.clear()
+        h.decisions.extend(window)
+        return codes
+
+    np.testing.assert_array_equal(after_adapting(keep=True), trained)
+    assert len(set(after_adapting(keep=False).tolist())) < 4, "without it the goals lose codes"

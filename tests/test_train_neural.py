@@ -177,6 +177,23 @@ def test_heldout_adaptation_writes_a_curve_per_heldout_goal(arena_run, tmp_path)
         assert [t for t, _ in goal["curve"]] == [0, 100, 200]
 
 
+@pytest.mark.parametrize("keep", [True, False])
+def test_heldout_adaptation_keeps_the_masters_training_decisions(arena_run, keep):
+    """The equipartition's recent decisions stay the training's while adapting to a lone new
+    goal (``adapt_keep_assignment``); without it the new goal's decisions replace them."""
+    from experiments.generalize_neural import adapt
+    from experiments.settings import AdaptConfig
+    from experiments.train_neural import load_run
+
+    training = load_run(arena_run)
+    trained = np.stack(training.hierarchy.decisions)
+    goal = training.eval_env.unwrapped.heldout_goals[0]
+    config = AdaptConfig(adapt_steps=200, adapt_eval_every=100, adapt_keep_assignment=keep)
+    adapt(training, [goal], config)
+    after = np.stack(training.hierarchy.decisions)
+    assert np.array_equal(after, trained) == keep
+
+
 def test_physics_transfer_reports_success_before_and_after_the_change(arena_run, tmp_path):
     out = tmp_path / "transfer"
     argv = ["generalize", "point-arena", "--run", str(arena_run), "--out", str(out)]
