@@ -332,12 +332,12 @@ def add_study_commands(sub: argparse._SubParsersAction) -> None:
         help="methods to train on the same config, budget and seeds",
     )
     sw.add_argument("--adapt-steps", type=at_least(0), default=10_000, help="0: no adaptation")
+    keep = {f.name: f for f in dataclasses.fields(AdaptConfig)}["adapt_keep_assignment"]
     sw.add_argument(
         "--adapt-keep-assignment",
         action=argparse.BooleanOptionalAction,
-        default=True,
-        help="the adaptation's master keeps the training's recent decisions (off: the protocol "
-        "of the held-out results measured before this option)",
+        default=keep.default,
+        help=keep.metadata["help"],
     )
     sw.add_argument("--out", help="output directory (default: runs/sweep-CONFIG)")
     sw.add_argument("--results", metavar="FILE.json", help="also write the summary here (+ .md)")

@@ -49,7 +49,11 @@ def neural_trial(job: dict, report=None) -> dict:
     _, summary = train_trial(train_neural, config, run_dir, job, report)
     if job["adapt_steps"] > 0:
         adapt = AdaptConfig(
-            adapt_steps=job["adapt_steps"], adapt_keep_assignment=job["adapt_keep_assignment"]
+            adapt_steps=job["adapt_steps"],
+            # a study started before the option (resumed) adapts with its default
+            adapt_keep_assignment=job.get(
+                "adapt_keep_assignment", AdaptConfig.adapt_keep_assignment
+            ),
         )
         result = generalize_neural.run(run_dir, adapt)
         summary["heldout_zero_shot"] = result["zero_shot_success"]
