@@ -20,8 +20,10 @@ from experiments.engine import (
 )
 from experiments.reproduce import grid_trial, train_trial
 from experiments.rundir import prepare_out_dir, write_results
+from experiments.settings import AdaptConfig
 from experiments.stats import aggregate, cell
 
+KEEP_ASSIGNMENT = AdaptConfig.adapt_keep_assignment  # the held-out adaptation's default
 METRICS = (
     "train_win_rate",
     "single_code_share",
@@ -41,7 +43,7 @@ def neural_trial(job: dict, report=None) -> dict:
     held-out adaptation; returns its row."""
     from experiments import generalize_neural, train_neural
     from experiments.config import build_config, config_path
-    from experiments.settings import AdaptConfig, NeuralConfig
+    from experiments.settings import NeuralConfig
 
     config = build_config(NeuralConfig, config_path(job["config"]), None)
     config.method, config.seed = job["method"], job["seed"]
@@ -51,9 +53,7 @@ def neural_trial(job: dict, report=None) -> dict:
         adapt = AdaptConfig(
             adapt_steps=job["adapt_steps"],
             # a study started before the option (resumed) adapts with its default
-            adapt_keep_assignment=job.get(
-                "adapt_keep_assignment", AdaptConfig.adapt_keep_assignment
-            ),
+            adapt_keep_assignment=job.get("adapt_keep_assignment", KEEP_ASSIGNMENT),
         )
         result = generalize_neural.run(run_dir, adapt)
         summary["heldout_zero_shot"] = result["zero_shot_success"]
@@ -102,7 +102,7 @@ def grid_row(job: dict, report=None) -> dict:
 
 
 def trial_of(
-    name: str, out: Path, adapt_steps: int, study: str, keep_assignment: bool = True
+    name: str, out: Path, adapt_steps: int, study: str, keep_assignment: bool = KEEP_ASSIGNMENT
 ) -> tuple[dict, object]:
     """The base job and the trial function of a config's world."""
     base = {"config": name, "out": str(out), "study": study}
@@ -120,7 +120,7 @@ def run(
     adapt_steps: int = 10_000,
     engine: Engine | None = None,
     results: Path | None = None,
-    keep_assignment: bool = True,
+    keep_assignment: bool = KEEP_ASSIGNMENT,
 ) -> list[dict]:
     """Every (method, seed) of a config; a grid config trains the tabular hierarchy only.
     ``keep_assignment``: the held-out adaptation's ``adapt_keep_assignment``."""
