@@ -20,6 +20,8 @@ from agents.params import NeuralParams, PosteriorArch
 from agents.posterior import CodePosterior
 from agents.rewards import posterior_reward, smdp_target
 
+BALANCED_HISTORY = 4  # a balanced window's equal shares come from 4 windows' worth of decisions
+
 
 def snippet_token_size(env: gym.Env) -> int:
     """Width of one snippet step: achieved goal (where the agent is), action, a 'valid' flag."""
@@ -146,8 +148,12 @@ class Hierarchy:
         self.posterior_opt = torch.optim.Adam(self.posterior.parameters(), lr=params.posterior_lr)
         self.master_eps = params.master_eps_start
         self.segments: deque[tuple] = deque(maxlen=params.master_capacity)
-        self.decisions: deque[np.ndarray] = deque(maxlen=params.assign_window)
-        self.decision_codes: deque[int] = deque(maxlen=params.assign_window)  # -1: none yet
+        # the recent decisions (a balanced window picks its equal shares from more of them)
+        kept = params.assign_window * (BALANCED_HISTORY if params.assign_balanced_window else 1)
+        self.decisions: deque[np.ndarray] = deque(maxlen=kept)
+        self.decision_codes: deque[int] = deque(maxlen=kept)  # -1: none yet
+        start = width["observation"]
+        self._goal_part = slice(start, start + width["desired_goal"])  # of a master input
         # adapting to new goals: the decisions stay the training's (see :meth:`choose_code`)
         self.keep_assignment = False
 
@@ -196,10 +202,9 @@ class Hierarchy:
         only where the values clearly prefer another. Greedy: each row's best code."""
         if self.params.master_assign == "greedy" or not self.decisions:
             return self.values(x).argmax(axis=1)
-        context = np.stack(self.decisions)
+        context, own = self.assignment_window()
         values = self.values(context)
         if self.params.assign_memory > 0.0:
-            own = np.array(self.decision_codes)
             rows = np.flatnonzero(own >= 0)
             values[rows, own[rows]] += self.params.assign_memory * values.std()
         assigned = equipartition_codes(values)
@@ -208,6 +213,28 @@ class Hierarchy:
         nearest = np.argsort(distance, axis=1, kind="stable")[:, :share]  # ties: the older
         votes = np.eye(self.params.codes)[assigned[nearest]].sum(axis=1)
         return votes.argmax(axis=1)  # a tied vote takes the lower code
+
+    def assignment_window(self) -> tuple[np.ndarray, np.ndarray]:
+        """The recent decisions the equipartition assigns, oldest first, and the codes they
+        were given: the newest ``assign_window``; with ``assign_balanced_window`` each goal's
+        newest ``ceil(assign_window / goals)`` of the kept history (then at most the newest
+        ``assign_window`` of those). A plain window follows the draws of goals: with 64
+        decisions over 4 goals one often holds 11 where a code's share is 16, the exact shares
+        split its rows, and its vote over a share of neighbours takes the code of another
+        goal's rows (hand, goal dropout: the middle and little pinches on one code)."""
+        context, own = np.stack(self.decisions), np.array(self.decision_codes)
+        if not self.params.assign_balanced_window:
+            return context, own
+        _, goal = np.unique(context[:, self._goal_part], axis=0, return_inverse=True)
+        goal = goal.reshape(-1)
+        n, window = len(goal), self.params.assign_window
+        per_goal = -(-window // (goal.max() + 1))
+        order = np.lexsort((-np.arange(n), goal))  # by goal, newest first within one
+        first = np.searchsorted(goal[order], goal[order])  # where each row's goal begins
+        newest_rank = np.empty(n, dtype=np.int64)
+        newest_rank[order] = np.arange(n) - first
+        keep = np.flatnonzero(newest_rank < per_goal)[-window:]
+        return context[keep], own[keep]
 
     def start_inputs(self, observations: np.ndarray, goals: np.ndarray) -> np.ndarray:
         """Batched :func:`master_input` at an episode's start (no code followed yet)."""

@@ -142,6 +142,13 @@ class NeuralParams(CoreParams):
     assign_window: int = param(
         64, "recent master decisions the equipartition spreads over the codes", low=1
     )
+    assign_balanced_window: bool = param(
+        False,
+        "equipartition: the window holds each goal's newest decisions in equal numbers (taken "
+        "from 4 times as many recent ones), so a goal drawn less often than a code's share "
+        "lately is not outvoted by a neighbour's decisions (hand: two pinches on one code); "
+        "off: the newest decisions, whatever their goals",
+    )
     assign_memory: float = param(
         0.0,
         "equipartition: a recent decision keeps the code it was given unless another code's "

@@ -524,6 +524,65 @@ def test_greedy_code_of_a_goal_drawn_beyond_its_share_is_its_majority_code_from_
     assert greedy == [0] * 22
 
 
+def test_a_balanced_window_keeps_a_goal_drawn_less_than_its_share_on_its_own_code():
+    """The hand's collapse (goal dropout, 200k steps, seed 0): the newest 64 decisions held
+    17, 11, 25 and 11 of the four goals. The exact shares pushed part of the third goal onto
+    the second goal's code, which split the second goal's rows, and its vote over a share of
+    neighbours took the code of the fourth goal's rows beside it: two goals on one code, one
+    code unused. A balanced window gives each goal its newest 16 (of 256 decisions kept) and
+    the four goals four codes. The values are the master's, traced from that run."""
+    world = PointArena()
+    obs_dim = world.observation_space["observation"].shape[0]
+    goals = np.array([[0.2, 0.0], [0.0, 0.2], [-0.2, 0.0], [0.0, 0.24]], dtype=np.float32)
+    means = np.array(
+        [
+            [-285, -162, -264, -100],
+            [-23, -114, -58, -439],
+            [-140, -119, -371, -487],
+            [-100, -164, -21, -337],
+        ],
+        dtype=np.float64,
+    )
+
+    def values(inputs):  # each goal's traced mean values
+        near = ((inputs[:, None, obs_dim : obs_dim + 2] - goals[None]) ** 2).sum(-1).argmin(1)
+        return means[near]
+
+    rng = np.random.default_rng(0)
+    older = rng.permutation(np.repeat(np.arange(4), 48))
+    newest = rng.permutation(np.repeat(np.arange(4), [17, 11, 25, 11]))
+    which = np.concatenate([older, newest])
+    codes = {}
+    for balanced in (False, True):
+        h = Hierarchy(world, NeuralParams(codes=4, assign_balanced_window=balanced), seed=0)
+        h.values = values
+        x = h.start_inputs(np.zeros((len(which), obs_dim), dtype=np.float32), goals[which])
+        h.decisions.extend(x)
+        h.decision_codes.extend([-1] * len(x))
+        window, _ = h.assignment_window()
+        held = np.unique(window[:, obs_dim : obs_dim + 2], axis=0, return_counts=True)[1]
+        assert sorted(held.tolist()) == ([11, 11, 17, 25] if not balanced else [16] * 4)
+        queries = h.start_inputs(np.zeros((4, obs_dim), dtype=np.float32), goals)
+        codes[balanced] = h.codes_for(queries).tolist()
+    assert codes[False] == [3, 2, 1, 2], "the plain window sends goals 1 and 3 to one code"
+    assert codes[True] == [3, 0, 1, 2]
+
+
+def test_a_balanced_window_of_goals_never_repeated_is_the_newest_decisions():
+    """Where every decision has a goal of its own (goals drawn from a continuum) the balanced
+    window takes one of each, the newest ``assign_window``: the plain window."""
+    world = PointArena()
+    obs_dim = world.observation_space["observation"].shape[0]
+    h = Hierarchy(world, NeuralParams(codes=4, assign_balanced_window=True), seed=0)
+    goals = np.random.default_rng(0).uniform(-0.3, 0.3, size=(200, 2)).astype(np.float32)
+    x = h.start_inputs(np.zeros((200, obs_dim), dtype=np.float32), goals)
+    h.decisions.extend(x)
+    h.decision_codes.extend(range(200))
+    window, own = h.assignment_window()
+    np.testing.assert_array_equal(window, x[-64:])
+    assert own.tolist() == list(range(136, 200))
+
+
 def test_assign_memory_keeps_the_mapping_through_a_small_swap_of_values():
     """A goal-seeing worker's values hardly tell codes apart, and while the master relearns
     they swap (arena: every goal's code reshuffled twice in 30k steps, posterior accuracy
