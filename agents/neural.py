@@ -119,8 +119,12 @@ class Hierarchy:
         seed: int,
         device: str = "cpu",
         stats: InputStats | None = None,
+        goal_anchors: np.ndarray | None = None,
     ) -> None:
-        """``stats``: standardise the master's and the posterior's inputs with them."""
+        """``stats``: standardise the master's and the posterior's inputs with them.
+        ``goal_anchors`` (G, goal dim): the training goals, by which a balanced window groups
+        its decisions (the nearest; where goals are drawn with noise, PointMaze's, no two are
+        equal); None: decisions group by equal goals."""
         self.params, self.device = params, torch.device(device)
         self.rng = np.random.default_rng(seed)
         width = {key: int(np.prod(space.shape)) for key, space in env.observation_space.items()}
@@ -154,6 +158,7 @@ class Hierarchy:
         self.decision_codes: deque[int] = deque(maxlen=kept)  # -1: none yet
         start = width["observation"]
         self._goal_part = slice(start, start + width["desired_goal"])  # of a master input
+        self.goal_anchors = goal_anchors
         # adapting to new goals: the decisions stay the training's (see :meth:`choose_code`)
         self.keep_assignment = False
 
@@ -218,17 +223,21 @@ class Hierarchy:
         """The recent decisions the equipartition assigns, oldest first, and the codes they
         were given: the newest ``assign_window``; with ``assign_balanced_window`` each goal's
         newest ``ceil(assign_window / goals)`` of the kept history (then at most the newest
-        ``assign_window`` of those). A plain window follows the draws of goals: with 64
+        ``assign_window`` of those), a decision's goal being its nearest ``goal_anchors``
+        (or its goal itself). A plain window follows the draws of goals: with 64
         decisions over 4 goals one often holds 11 where a code's share is 16, the exact shares
         split its rows, and its vote over a share of neighbours takes the code of another
         goal's rows (hand, goal dropout: the middle and little pinches on one code)."""
         context, own = np.stack(self.decisions), np.array(self.decision_codes)
         if not self.params.assign_balanced_window:
             return context, own
-        _, goal = np.unique(context[:, self._goal_part], axis=0, return_inverse=True)
-        goal = goal.reshape(-1)
+        goals = context[:, self._goal_part]
+        if self.goal_anchors is None:
+            goal = np.unique(goals, axis=0, return_inverse=True)[1].reshape(-1)
+        else:
+            goal = ((goals[:, None, :] - self.goal_anchors[None]) ** 2).sum(axis=2).argmin(axis=1)
         n, window = len(goal), self.params.assign_window
-        per_goal = -(-window // (goal.max() + 1))
+        per_goal = -(-window // np.unique(goal).size)
         order = np.lexsort((-np.arange(n), goal))  # by goal, newest first within one
         first = np.searchsorted(goal[order], goal[order])  # where each row's goal begins
         newest_rank = np.empty(n, dtype=np.int64)

@@ -150,7 +150,10 @@ class NeuralTraining:
         check_buffer_memory(c, self.world)
         stats = measure_input_stats(self._world(), c.seed) if c.standardize_inputs else None
         device = torch_device(c.device)
-        self.hierarchy = Hierarchy(self.world, c, seed=c.seed, device=device, stats=stats)
+        anchors = np.stack([self.world.goal_vector(g) for g in self.world.train_goals])
+        self.hierarchy = Hierarchy(
+            self.world, c, seed=c.seed, device=device, stats=stats, goal_anchors=anchors
+        )
         self.history: list[dict] = []
         self.snapshots: list = []  # (env steps, recorded greedy episodes) when recording
         self.wall_clock_s = 0.0

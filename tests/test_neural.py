@@ -524,13 +524,16 @@ def test_greedy_code_of_a_goal_drawn_beyond_its_share_is_its_majority_code_from_
     assert greedy == [0] * 22
 
 
-def test_a_balanced_window_keeps_a_goal_drawn_less_than_its_share_on_its_own_code():
+@pytest.mark.parametrize("goal_noise", [0.0, 0.01])
+def test_a_balanced_window_keeps_a_goal_drawn_less_than_its_share_on_its_own_code(goal_noise):
     """The hand's collapse (goal dropout, 200k steps, seed 0): the newest 64 decisions held
     17, 11, 25 and 11 of the four goals. The exact shares pushed part of the third goal onto
     the second goal's code, which split the second goal's rows, and its vote over a share of
     neighbours took the code of the fourth goal's rows beside it: two goals on one code, one
     code unused. A balanced window gives each goal its newest 16 (of 256 decisions kept) and
-    the four goals four codes. The values are the master's, traced from that run."""
+    the four goals four codes. The values are the master's, traced from that run. With goals
+    drawn with noise (PointMaze's) no two decisions share a goal, so the window groups them by
+    the nearest training goal (``goal_anchors``); grouped by equal goals it would be plain."""
     world = PointArena()
     obs_dim = world.observation_space["observation"].shape[0]
     goals = np.array([[0.2, 0.0], [0.0, 0.2], [-0.2, 0.0], [0.0, 0.24]], dtype=np.float32)
@@ -544,28 +547,39 @@ def test_a_balanced_window_keeps_a_goal_drawn_less_than_its_share_on_its_own_cod
         dtype=np.float64,
     )
 
+    def nearest(inputs):
+        return ((inputs[:, None, obs_dim : obs_dim + 2] - goals[None]) ** 2).sum(-1).argmin(1)
+
     def values(inputs):  # each goal's traced mean values
-        near = ((inputs[:, None, obs_dim : obs_dim + 2] - goals[None]) ** 2).sum(-1).argmin(1)
-        return means[near]
+        return means[nearest(inputs)]
 
     rng = np.random.default_rng(0)
     older = rng.permutation(np.repeat(np.arange(4), 48))
     newest = rng.permutation(np.repeat(np.arange(4), [17, 11, 25, 11]))
     which = np.concatenate([older, newest])
+    drawn = goals[which] + rng.uniform(-goal_noise, goal_noise, size=(len(which), 2))
     codes = {}
-    for balanced in (False, True):
-        h = Hierarchy(world, NeuralParams(codes=4, assign_balanced_window=balanced), seed=0)
+    for name, balanced, anchors in [
+        ("plain", False, None),
+        ("by equal goals", True, None),
+        ("by training goals", True, goals),
+    ]:
+        params = NeuralParams(codes=4, assign_balanced_window=balanced)
+        h = Hierarchy(world, params, seed=0, goal_anchors=anchors)
         h.values = values
-        x = h.start_inputs(np.zeros((len(which), obs_dim), dtype=np.float32), goals[which])
-        h.decisions.extend(x)
+        x = h.start_inputs(np.zeros((len(which), obs_dim), dtype=np.float32), drawn)
+        h.decisions.extend(x.astype(np.float32))
         h.decision_codes.extend([-1] * len(x))
         window, _ = h.assignment_window()
-        held = np.unique(window[:, obs_dim : obs_dim + 2], axis=0, return_counts=True)[1]
-        assert sorted(held.tolist()) == ([11, 11, 17, 25] if not balanced else [16] * 4)
+        held = np.bincount(nearest(window), minlength=4).tolist()
         queries = h.start_inputs(np.zeros((4, obs_dim), dtype=np.float32), goals)
-        codes[balanced] = h.codes_for(queries).tolist()
-    assert codes[False] == [3, 2, 1, 2], "the plain window sends goals 1 and 3 to one code"
-    assert codes[True] == [3, 0, 1, 2]
+        codes[name] = h.codes_for(queries).tolist()
+        if name == "plain" or (name == "by equal goals" and goal_noise):
+            assert held == [17, 11, 25, 11]
+            assert codes[name] == [3, 2, 1, 2], "goals 1 and 3 on one code"
+        else:
+            assert held == [16] * 4
+            assert codes[name] == [3, 0, 1, 2]
 
 
 def test_a_balanced_window_of_goals_never_repeated_is_the_newest_decisions():
