@@ -144,10 +144,11 @@ class NeuralParams(CoreParams):
     )
     assign_balanced_window: bool = param(
         False,
-        "equipartition: the window holds each goal's newest decisions in equal numbers (taken "
-        "from 4 times as many recent ones), so a goal drawn less often than a code's share "
-        "lately is not outvoted by a neighbour's decisions (hand: two pinches on one code); "
-        "off: the newest decisions, whatever their goals",
+        "equipartition: the window holds each training goal's newest decisions in equal "
+        "numbers (taken from 4 times as many recent ones; a decision's goal is the training "
+        "goal nearest to it), so a goal drawn less often than a code's share lately is not "
+        "outvoted by a neighbour's decisions (hand: two pinches on one code); off: the newest "
+        "decisions, whatever their goals",
     )
     assign_memory: float = param(
         0.0,
