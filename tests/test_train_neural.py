@@ -177,6 +177,28 @@ def test_heldout_adaptation_writes_a_curve_per_heldout_goal(arena_run, tmp_path)
         assert [t for t, _ in goal["curve"]] == [0, 100, 200]
 
 
+def test_a_balanced_window_groups_a_point_mazes_noisy_goals_by_its_training_goals():
+    """PointMaze draws every goal with noise, so no two decisions' goals are equal: the run
+    gives its master the training goals, and the balanced window holds each one's newest
+    share (2 goals: 32 each of the 64) however the draws fell."""
+    config = tiny_config(
+        world="point-maze", train_goals=[[1, 3], [3, 1]], assign_balanced_window=True
+    )
+    training = train_neural.NeuralTraining(config)
+    world = training.world
+    anchors = np.stack([world.goal_vector(g) for g in world.train_goals])
+    np.testing.assert_array_equal(training.hierarchy.goal_anchors, anchors)
+    env = training.vec_env.envs[0]
+    for seed in range(120):  # every reset is one exploring decision of the master
+        env.reset(seed=seed)
+    h = training.hierarchy
+    drawn = np.stack(h.decisions)[:, h._goal_part]
+    assert len(np.unique(drawn, axis=0)) == len(drawn), "every goal drawn with noise"
+    window, _ = h.assignment_window()
+    nearest = ((window[:, None, h._goal_part] - anchors[None]) ** 2).sum(-1).argmin(1)
+    assert np.bincount(nearest, minlength=2).tolist() == [32, 32]
+
+
 @pytest.mark.parametrize("keep", [True, False])
 def test_heldout_adaptation_keeps_the_masters_training_decisions(arena_run, keep):
     """The equipartition's recent decisions stay the training's while adapting to a lone new
