@@ -51,6 +51,10 @@ class MultiGoalEnv(gym.Env, Generic[GoalT]):
         """The ``desired_goal`` array of a goal from the goal list."""
         return np.asarray(self.check_goal(goal), dtype=np.float64).reshape(-1)
 
+    def train_goal_vectors(self) -> np.ndarray:
+        """(G, goal dim): the ``desired_goal`` arrays of the training goals, in order."""
+        return np.stack([self.goal_vector(g) for g in self.train_goals])
+
     @property
     def start_noise(self) -> float:
         """How far a reset may move the start from its nominal place (0: resets repeat)."""

@@ -150,9 +150,13 @@ class NeuralTraining:
         check_buffer_memory(c, self.world)
         stats = measure_input_stats(self._world(), c.seed) if c.standardize_inputs else None
         device = torch_device(c.device)
-        anchors = np.stack([self.world.goal_vector(g) for g in self.world.train_goals])
         self.hierarchy = Hierarchy(
-            self.world, c, seed=c.seed, device=device, stats=stats, goal_anchors=anchors
+            self.world,
+            c,
+            seed=c.seed,
+            device=device,
+            stats=stats,
+            goal_anchors=self.world.train_goal_vectors(),
         )
         self.history: list[dict] = []
         self.snapshots: list = []  # (env steps, recorded greedy episodes) when recording
@@ -181,8 +185,7 @@ class NeuralTraining:
     def set_relabel_targets(self) -> None:
         """The training goals a code-only worker's hindsight relabels with (after a change)."""
         world: MultiGoalEnv = self.vec_env.envs[0].unwrapped
-        vectors = [world.goal_vector(g) for g in world.train_goals]
-        self.model.replay_buffer.set_targets(np.stack(vectors), world.is_success)
+        self.model.replay_buffer.set_targets(world.train_goal_vectors(), world.is_success)
 
     @property
     def hierarchical(self) -> bool:
