@@ -251,8 +251,10 @@ class CodeConditionedEnv(gym.Wrapper):
 
 
 def find_wrapper(env: gym.Env, cls: type):
-    """The ``cls`` wrapper inside ``env``'s wrappers (a Monitor, say)."""
+    """The ``cls`` wrapper inside ``env``'s wrappers (a Monitor, say), or None."""
     while not isinstance(env, cls):
+        if not isinstance(env, gym.Wrapper):
+            return None
         env = env.env
     return env
 

@@ -28,6 +28,9 @@ class MultiGoalEnv(gym.Env, Generic[GoalT]):
     goals: list[GoalT]
     train_goals: list[GoalT]
     goal: GoalT
+    # the chance of each training goal at a reset that names none (None: uniform); set by
+    # :class:`GoalCurriculum`
+    train_goal_weights: np.ndarray | None = None
 
     @abstractmethod
     def check_goal(self, goal: Any) -> GoalT:
@@ -81,8 +84,11 @@ class MultiGoalEnv(gym.Env, Generic[GoalT]):
         """Goal from ``options["goal"]``, else one training goal drawn by the seeded RNG."""
         if options and options.get("goal") is not None:
             self.set_goal(options["goal"])
-        else:
+        elif self.train_goal_weights is None:
             i = int(self.np_random.integers(len(self.train_goals)))
+            self.set_goal(self.train_goals[i])
+        else:
+            i = int(self.np_random.choice(len(self.train_goals), p=self.train_goal_weights))
             self.set_goal(self.train_goals[i])
 
     def compute_reward(self, achieved_goal, desired_goal, info) -> np.ndarray | float:
@@ -180,3 +186,42 @@ class TrainingReward(gym.Wrapper):
     def _distance(self, achieved_goal, desired_goal) -> np.ndarray:
         diff = np.asarray(achieved_goal, dtype=np.float64) - np.asarray(desired_goal)
         return np.linalg.norm(diff, axis=-1) / self.scale
+
+
+class GoalCurriculum(gym.Wrapper):
+    """Draws the training goals by their recent failures: goal g weighs 2 - s_g, s_g the
+    success share of its last ``window`` episodes here (0 before its first), so a goal that
+    keeps failing is drawn up to twice as often as one that always succeeds, and every goal
+    stays in the draw. The world still draws (with its seeded RNG, after any reseeding);
+    this wrapper only sets the weights, before each reset."""
+
+    def __init__(self, env: gym.Env, window: int = 20) -> None:
+        super().__init__(env)
+        self.window = window
+        self.outcomes: dict[tuple, list[bool]] = {}  # per goal key, its latest successes
+
+    def weights(self) -> np.ndarray:
+        world = self.env.unwrapped
+        keys = [MultiGoalEnv._key(g) for g in world.train_goals]
+        success = np.array([np.mean(self.outcomes.get(k, [])[-self.window :] or 0.0) for k in keys])
+        return (2.0 - success) / (2.0 - success).sum()
+
+    def reset(self, *, seed: int | None = None, options: dict | None = None):
+        self.env.unwrapped.train_goal_weights = self.weights()
+        return self.env.reset(seed=seed, options=options)
+
+    def step(self, action):
+        obs, reward, terminated, truncated, info = self.env.step(action)
+        if terminated or truncated:
+            key = MultiGoalEnv._key(self.env.unwrapped.goal)
+            recent = self.outcomes.setdefault(key, [])
+            recent.append(bool(info.get("is_success", False)))
+            del recent[: -self.window]
+        return obs, reward, terminated, truncated, info
+
+    def state(self) -> dict:
+        return {"outcomes": [[list(k), v] for k, v in self.outcomes.items()]}
+
+    def load_state(self, state: dict) -> None:
+        self.outcomes = {tuple(k): list(v) for k, v in state["outcomes"]}
+        self.env.unwrapped.train_goal_weights = self.weights()

@@ -1,11 +1,12 @@
 """What a neural run holds between two env steps, as data, so a resume is bit-exact.
 
 A checkpoint taken mid-episode must bring back the physics of the running episodes, every RNG
-(numpy's and torch's global ones, which SB3 samples from, and each world's), SB3's last
-observation and episode buffers, the hierarchy wrapper's open segment and snippet window and
-the Monitor's running return. Physics is not stored: :class:`EpisodeLog` keeps the reset that
-began the running episode (the RNG states before it, its seed and options) and the actions
-since, and replays them on the restored world, which MuJoCo reproduces exactly.
+(numpy's and torch's global ones and the action space's, which SB3 samples from, and each
+world's), SB3's last observation and episode buffers, the hierarchy wrapper's open segment and
+snippet window, the Monitor's running return and the goal curriculum's recent outcomes.
+Physics is not stored: :class:`EpisodeLog` keeps the reset that began the running episode (the
+RNG states before it, its seed and options) and the actions since, and replays them on the
+restored world, which MuJoCo reproduces exactly.
 """
 
 from __future__ import annotations
@@ -22,6 +23,7 @@ import torch
 
 from agents.episode import Episode, Segment
 from agents.sb3 import CodeConditionedEnv, find_wrapper
+from envs.goal_env import GoalCurriculum
 
 
 def generator_states(world) -> list[dict]:
@@ -70,6 +72,9 @@ def capture(training) -> dict:
             "episode": find_wrapper(env, EpisodeLog).state(),
             "monitor": {k: copy.copy(getattr(env, k)) for k in MONITOR_FIELDS},
         }
+        curriculum = find_wrapper(env, GoalCurriculum)
+        if curriculum is not None:
+            entry["curriculum"] = curriculum.state()
         if training.hierarchical:
             w = find_wrapper(env, CodeConditionedEnv)
             entry["wrapper"] = {k: copy.deepcopy(getattr(w, k)) for k in WRAPPER_FIELDS}
@@ -83,6 +88,8 @@ def capture(training) -> dict:
         "model": {k: copy.deepcopy(getattr(model, k)) for k in MODEL_FIELDS},
         "ep_info_buffer": list(model.ep_info_buffer or []),
         "ep_success_buffer": list(model.ep_success_buffer or []),
+        # SB3 draws its random actions (the warm-up's, DQN's epsilon) from the action space
+        "action_space": copy.deepcopy(model.action_space.np_random.bit_generator.state),
         "numpy": np.random.get_state(),
         "torch": torch.get_rng_state(),
         "cuda": torch.cuda.get_rng_state_all() if torch.cuda.is_available() else [],
@@ -93,6 +100,8 @@ def capture(training) -> dict:
 def restore(training, state: dict) -> None:
     """Put ``state`` (from :func:`capture`) back; SB3's ``learn`` then goes on without a reset."""
     for env, entry in zip(training.vec_env.envs, state["envs"], strict=True):
+        if "curriculum" in entry:  # first: the running episode's goal was drawn with it
+            find_wrapper(env, GoalCurriculum).load_state(entry["curriculum"])
         find_wrapper(env, EpisodeLog).restore(entry["episode"])
         for k, v in entry["monitor"].items():
             setattr(env, k, v)
@@ -110,6 +119,7 @@ def restore(training, state: dict) -> None:
     model.ep_info_buffer = deque(state["ep_info_buffer"], maxlen=window)
     model.ep_success_buffer = deque(state["ep_success_buffer"], maxlen=window)
     training.vec_env._seeds = [None] * training.vec_env.num_envs  # the first reset's seed was used
+    model.action_space.np_random.bit_generator.state = state["action_space"]
     np.random.set_state(state["numpy"])
     torch.set_rng_state(state["torch"])
     if state["cuda"]:

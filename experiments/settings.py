@@ -238,6 +238,12 @@ class NeuralConfig(NeuralParams):
         "standardise every network's inputs (worker, master, posterior), both methods, with "
         "statistics of 2000 random-action steps measured before training (the hand)",
     )
+    goal_curriculum: bool = param(
+        False,
+        "draw the training goals by their recent failures, both methods: a goal weighs 2 "
+        "minus its success share over its last 20 exploring episodes, so one that keeps "
+        "failing (the hand's ring pinch) is drawn up to twice as often; off: uniform",
+    )
     record_training: bool = param(
         False, "write training.rrd: each evaluation's greedy paths over env steps"
     )

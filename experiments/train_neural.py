@@ -40,7 +40,7 @@ from agents.sb3 import (
     load_worker,
     model_scalars,
 )
-from envs.goal_env import MultiGoalEnv, TrainingReward
+from envs.goal_env import GoalCurriculum, MultiGoalEnv, TrainingReward
 from experiments import checkpoint, evaluate_neural, inflight, rundir
 from experiments.config import ConfigError, check_memory
 from experiments.inflight import EpisodeLog
@@ -208,7 +208,10 @@ class NeuralTraining:
         return TrainingReward(world, c.step_cost, dense, c.dense_scale, c.action_penalty)
 
     def _make_train_env(self):
-        return Monitor(self._wrap(EpisodeLog(self._world()), explore=True))
+        world = EpisodeLog(self._world())
+        if self.config.goal_curriculum:
+            world = GoalCurriculum(world)
+        return Monitor(self._wrap(world, explore=True))
 
     def greedy(self, goals: list | None = None, code: int | None = None) -> list[Episode]:
         return evaluate_neural.greedy(self, goals, code)

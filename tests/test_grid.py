@@ -4,6 +4,7 @@ import pytest
 from gymnasium.utils.env_checker import check_env
 
 import envs
+from envs.goal_env import GoalCurriculum
 from envs.grid import BatchedGridMaze, GridMaze
 from envs.maze import MazeError
 
@@ -96,3 +97,37 @@ def test_sb3_check_env_passes_on_every_registered_world(env_id):
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
         sb3_check_env(gym.make(env_id).unwrapped)
+
+
+def draw_shares(curriculum: bool, episodes: int = 3000) -> np.ndarray:
+    """Each training goal's share of the draws when only (5, 6), one move right of the start,
+    is ever reached: every episode moves right once and ends (the time limit is 1 step)."""
+    goals = [(5, 6), (1, 1), (1, 9), (9, 1)]
+    env = GridMaze("open", train_goals=goals, max_episode_steps=1)
+    if curriculum:
+        env = GoalCurriculum(env)
+    env.reset(seed=0)
+    drawn = []
+    for _ in range(episodes):
+        env.step(RIGHT)
+        drawn.append(goals.index(env.unwrapped.goal))
+        env.reset()
+    return np.bincount(drawn, minlength=len(goals)) / episodes
+
+
+def test_the_goal_curriculum_draws_a_failing_goal_twice_as_often_as_a_solved_one():
+    # weights 2 - success: 1 for the goal always reached, 2 for each goal never reached
+    np.testing.assert_allclose(draw_shares(True), [1 / 7, 2 / 7, 2 / 7, 2 / 7], atol=0.025)
+    np.testing.assert_allclose(draw_shares(False), [1 / 4] * 4, atol=0.025)
+
+
+def test_the_goal_curriculum_keeps_a_named_goal_and_weighs_the_recent_episodes_only():
+    goals = [(1, 1), (1, 9), (9, 1), (9, 9)]
+    env = GoalCurriculum(GridMaze("open", train_goals=goals, max_episode_steps=1), window=3)
+    env.outcomes = {(1.0, 9.0): [False, False, True, True, True]}
+    np.testing.assert_allclose(env.weights(), [2 / 7, 1 / 7, 2 / 7, 2 / 7])
+    env.reset(seed=0, options={"goal": (1, 9)})
+    assert env.unwrapped.goal == (1, 9)
+    env.step(UP)  # missed once more: only the newest 3 outcomes count
+    assert env.outcomes[(1.0, 9.0)] == [True, True, False]
+    np.testing.assert_allclose(env.weights(), np.array([6, 4, 6, 6]) / 22)

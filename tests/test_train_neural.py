@@ -8,6 +8,8 @@ import numpy as np
 import pytest
 import torch
 
+from agents.sb3 import find_wrapper
+from envs.goal_env import GoalCurriculum
 from experiments import train_neural
 from experiments.cli import main
 from experiments.config import ConfigError, from_dict
@@ -88,6 +90,15 @@ def rows_without_clock(run_dir) -> list[dict]:
         {"world": "point-maze", "train_goals": [[1, 3], [3, 1]]},
         {"world": "point-maze", "train_goals": [[1, 3], [3, 1]], "method": "flat_her"},
         {"world": "point-maze", "train_goals": [[1, 3], [3, 1]], "code_mode": "reselect"},
+        # DQN: its epsilon-greedy actions come from the action space's RNG
+        {"world": "grid", "maze": "u_maze", "train_goals": [[1, 2], [3, 1]]},
+        # one goal next to the start, one never reached: unequal weights when it stops
+        {
+            "world": "grid",
+            "maze": "u_maze",
+            "train_goals": [[1, 2], [3, 1]],
+            "goal_curriculum": True,
+        },
         {
             "world": "point-arena",
             "standardize_inputs": True,
@@ -95,7 +106,15 @@ def rows_without_clock(run_dir) -> list[dict]:
             "goal_dropout": 0.5,
         },
     ],
-    ids=["arena", "maze", "maze-flat", "maze-reselect", "arena-standardized-goal-dropout"],
+    ids=[
+        "arena",
+        "maze",
+        "maze-flat",
+        "maze-reselect",
+        "grid-dqn",
+        "grid-goal-curriculum",
+        "arena-standardized-goal-dropout",
+    ],
 )
 def test_interrupted_run_resumes_to_the_uninterrupted_numbers(tmp_path, world):
     """Stopped mid-episode at step 500 and resumed, every metrics row (start noise on, the
@@ -106,6 +125,9 @@ def test_interrupted_run_resumes_to_the_uninterrupted_numbers(tmp_path, world):
     done = train_neural.run(uninterrupted, whole, False)
     training = train_neural.start(tiny_config(**config), cut)
     assert train_neural.run(training, cut, progress=False, stop_at=500) is None
+    if training.config.goal_curriculum:  # the draw's weights are part of what is restored
+        weights = find_wrapper(training.vec_env.envs[0], GoalCurriculum).weights()
+        assert weights.max() > weights.min()
     resumed = train_neural.resume(cut)
     assert resumed.env_steps == 500 and len(resumed.history) == 2
     again = train_neural.run(resumed, cut, progress=False)
