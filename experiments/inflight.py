@@ -119,7 +119,8 @@ def restore(training, state: dict) -> None:
     model.ep_info_buffer = deque(state["ep_info_buffer"], maxlen=window)
     model.ep_success_buffer = deque(state["ep_success_buffer"], maxlen=window)
     training.vec_env._seeds = [None] * training.vec_env.num_envs  # the first reset's seed was used
-    model.action_space.np_random.bit_generator.state = state["action_space"]
+    if "action_space" in state:  # (a checkpoint from before it was kept resumes as then)
+        model.action_space.np_random.bit_generator.state = state["action_space"]
     np.random.set_state(state["numpy"])
     torch.set_rng_state(state["torch"])
     if state["cuda"]:

@@ -378,3 +378,14 @@ def test_action_penalty_reaches_every_relabelled_reward(tmp_path, method):
         np.testing.assert_allclose(samples.rewards.view(-1).numpy(), base - charges, rtol=1e-5)
     else:  # the buffer's own relabelling: tests/test_neural.py
         assert buffer.action_penalty == 2.0
+
+
+def test_a_checkpoint_from_before_the_action_space_rng_was_kept_still_resumes(tmp_path):
+    training = train_neural.start(tiny_config(), tmp_path)
+    assert train_neural.run(training, tmp_path, progress=False, stop_at=500) is None
+    path = tmp_path / "checkpoint" / "state.json"
+    tree = json.loads(path.read_text())
+    del tree["state"]["__dict__"]["inflight"]["__dict__"]["action_space"]
+    path.write_text(json.dumps(tree))
+    resumed = train_neural.resume(tmp_path)
+    assert train_neural.run(resumed, tmp_path, progress=False)["env_steps"] == 1000
