@@ -10,9 +10,10 @@ from __future__ import annotations
 import time
 from pathlib import Path
 
-from experiments.engine import Engine, attempt, new_study, run_trials, trial_dir
+from experiments.engine import Engine, new_study, run_trials
 from experiments.rundir import prepare_out_dir, write_results
 from experiments.stats import aggregate, cell
+from experiments.trials import grid_trial
 
 TRAIN_METRICS = (
     "train_win_rate",
@@ -32,53 +33,6 @@ GEN_METRICS = (
     "final_win_rate",
     "median_path_ratio",
 )
-
-
-def train_trial(trainer, config, run_dir: Path, job: dict, report=None):
-    """A study trial's training, for either trainer module: the search's sampled values
-    applied, the run started (or resumed, see :func:`attempt`), trained, its figures written;
-    returns the training and its summary with ``mi_over_log_k``."""
-    from experiments.artifacts import write_artifacts
-
-    for key, value in job.get("overrides", {}).items():  # a search's sampled values
-        setattr(config, key, value)
-    training = attempt(
-        run_dir,
-        job["study"],
-        lambda: trainer.start(config, run_dir, overwrite=True),  # the study's own runs
-        trainer.resume,
-    )
-    summary = trainer.run(training, run_dir, progress=False, on_row=report)
-    write_artifacts(training, summary, run_dir)
-    top = max(summary["mutual_information_max_nats"], 1e-12)
-    for name in ("", "_per_episode", "_ceiling"):  # the ceiling: the grid's rollouts only
-        value = summary.get(f"mutual_information{name}_nats")
-        summary[f"mi{name}_over_log_k"] = None if value is None else value / top
-    return training, summary
-
-
-def grid_trial(job: dict, report=None) -> dict:
-    """One (config, seed): train (or resume) its run directory, then the generalisation
-    protocol for the 4-goal configs; returns the row the tables are made of."""
-    import torch
-
-    from experiments import generalize_grid, train_grid
-    from experiments.config import build_config, config_path
-    from experiments.settings import GeneralizeConfig, GridConfig
-
-    torch.set_num_threads(1)
-    name, seed = job["config"], job["seed"]
-    config = build_config(GridConfig, config_path(name), None)
-    config.seed = seed
-    run_dir = trial_dir(job)
-    training, summary = train_trial(train_grid, config, run_dir, job, report)
-    row = {"config": name, "seed": seed, "train": summary, "run_dir": str(run_dir)}
-    if job["generalize"]:
-        gen = GeneralizeConfig(budget=job["budget"])
-        result = generalize_grid.run_protocol(training, gen, run_dir / "generalize")
-        row["generalize"] = result["methods"]
-        row["uvfa"] = result["uvfa"]
-    return row
 
 
 def aggregates(rows: list[dict]) -> dict:
@@ -151,6 +105,18 @@ def check_study_mazes(mazes: tuple[str, ...]) -> None:
             )
 
 
+def expected_cost(job: dict) -> tuple[int, bool]:
+    """What orders a study's trials, longest first: the maze's size, then the generalisation
+    protocol (measured: four rooms' 4-goal trials 25-44 s, its 8-goal ones 20-22 s, the open
+    grid's 15-20 s and 8-14 s)."""
+    from envs.maze import load_maze
+    from experiments.config import build_config, config_path
+    from experiments.settings import GridConfig
+
+    config = build_config(GridConfig, config_path(job["config"]), None)
+    return load_maze(config.maze).n_states, job["generalize"]
+
+
 def run(
     out: Path,
     mazes: tuple[str, ...] = STUDY_MAZES,
@@ -172,7 +138,15 @@ def run(
         for s in range(seeds)
     ]
     started = time.perf_counter()
-    rows = run_trials("reproduce", jobs, grid_trial, out, engine)
+    # the engine starts trials in the order given: the longest first (the larger maze, and
+    # its 4-goal config, which also runs the generalisation protocol), so the study ends on
+    # short trials instead of one long trial with the other cores idle; the tables keep
+    # their order
+    longest_first = sorted(range(len(jobs)), key=lambda i: expected_cost(jobs[i]), reverse=True)
+    started_rows = run_trials(
+        "reproduce", [jobs[i] for i in longest_first], grid_trial, out, engine
+    )
+    rows = [row for _, row in sorted(zip(longest_first, started_rows, strict=True))]
     stats = aggregates(rows)
     table = markdown(stats, seeds)
     wall = time.perf_counter() - started

@@ -16,14 +16,11 @@ from experiments.engine import (
     read_space,
     run_trials,
     search,
-    trial_dir,
 )
-from experiments.reproduce import grid_trial, train_trial
 from experiments.rundir import prepare_out_dir, write_results
-from experiments.settings import AdaptConfig
 from experiments.stats import aggregate, cell
+from experiments.trials import KEEP_ASSIGNMENT, grid_row, neural_trial
 
-KEEP_ASSIGNMENT = AdaptConfig.adapt_keep_assignment  # the held-out adaptation's default
 METRICS = (
     "train_win_rate",
     "single_code_share",
@@ -36,36 +33,6 @@ METRICS = (
     "heldout_after_adapt",
     "wall_clock_s",
 )
-
-
-def neural_trial(job: dict, report=None) -> dict:
-    """One (method, seed) of a neural config: train (or resume) its run directory, then the
-    held-out adaptation; returns its row."""
-    from experiments import generalize_neural, train_neural
-    from experiments.config import build_config, config_path
-    from experiments.settings import NeuralConfig
-
-    config = build_config(NeuralConfig, config_path(job["config"]), None)
-    config.method, config.seed = job["method"], job["seed"]
-    run_dir = trial_dir(job, job["method"])
-    _, summary = train_trial(train_neural, config, run_dir, job, report)
-    if job["adapt_steps"] > 0:
-        adapt = AdaptConfig(
-            adapt_steps=job["adapt_steps"],
-            # a study started before the option (resumed) adapts with its default
-            adapt_keep_assignment=job.get("adapt_keep_assignment", KEEP_ASSIGNMENT),
-        )
-        result = generalize_neural.run(run_dir, adapt)
-        summary["heldout_zero_shot"] = result["zero_shot_success"]
-        summary["heldout_after_adapt"] = result["final_success"]
-    else:
-        summary["heldout_zero_shot"] = summary["heldout_after_adapt"] = None
-    return {
-        "method": job["method"],
-        "seed": job["seed"],
-        "summary": summary,
-        "run_dir": str(run_dir),
-    }
 
 
 def markdown(name: str, rows: list[dict], adapt_steps: int) -> str:
@@ -88,17 +55,6 @@ def is_grid_config(name: str) -> bool:
     from experiments.config import config_path, load_toml
 
     return "world" not in load_toml(config_path(name))
-
-
-def grid_row(job: dict, report=None) -> dict:
-    """A tabular grid trial in the sweep's row format (method ``ihrl``, its summary)."""
-    row = grid_trial(job, report)
-    return {
-        "method": "ihrl",
-        "seed": job["seed"],
-        "summary": row["train"],
-        "run_dir": row["run_dir"],
-    }
 
 
 def trial_of(

@@ -32,6 +32,7 @@ LAYERS = [
         "experiments.bench_point",
         "experiments.bench_cli",
     ],
+    ["experiments.trials"],
     ["experiments.reproduce", "experiments.sweep"],
     ["experiments.bench_engine"],
     ["experiments.commands"],

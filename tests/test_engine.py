@@ -13,7 +13,7 @@ import pytest
 ray = pytest.importorskip("ray")
 
 from experiments.engine import Engine, new_study, run_trials  # noqa: E402
-from experiments.reproduce import grid_trial  # noqa: E402
+from experiments.trials import grid_trial  # noqa: E402
 
 FAST = {"steps": 300, "eval_every": 50, "solved_patience": 0, "n_envs": 8}
 
@@ -160,7 +160,7 @@ def test_a_neural_sweep_adapts_every_trial_with_the_protocol_it_was_given(
 ):
     """``ihrl sweep --no-adapt-keep-assignment`` reaches each trial's held-out adaptation
     (the protocol of the results measured before the option)."""
-    from experiments import generalize_neural, sweep
+    from experiments import generalize_neural, sweep, trials
 
     seen = []
 
@@ -168,9 +168,47 @@ def test_a_neural_sweep_adapts_every_trial_with_the_protocol_it_was_given(
         seen.append((config.adapt_steps, config.adapt_keep_assignment))
         return {"zero_shot_success": 0.25, "final_success": 0.75}
 
-    monkeypatch.setattr(sweep, "train_trial", lambda *args: (None, {}))
+    monkeypatch.setattr(trials, "train_trial", lambda *args: (None, {}))
     monkeypatch.setattr(generalize_neural, "run", adapted)
     base, trial = sweep.trial_of("point_arena_4goals", tmp_path, 100, "study", keep)
     row = trial({**base, "method": "ihrl", "seed": 0})
     assert seen == [(100, keep)]
     assert row["summary"] == {"heldout_zero_shot": 0.25, "heldout_after_adapt": 0.75}
+
+
+def test_a_trial_worker_does_not_import_the_statistics():
+    """A worker imports the trial functions and what training needs; SciPy's ``stats`` (2 s
+    of import, once per worker) is only the summaries' (the driver's)."""
+    import subprocess
+    import sys
+
+    code = (
+        "import sys, experiments.trials, experiments.train_grid, experiments.generalize_grid, "
+        "experiments.artifacts, experiments.plots; print('scipy.stats' in sys.modules)"
+    )
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert out.stdout.strip() == "False"
+
+
+def test_reproduce_starts_the_longest_trials_first_and_keeps_the_tables_order(
+    tmp_path, monkeypatch
+):
+    from experiments import reproduce
+
+    started = []
+
+    def run_trials(study, jobs, trial, out, engine):
+        started.extend((j["config"], j["seed"]) for j in jobs)
+        return [{"config": j["config"], "seed": j["seed"]} for j in jobs]
+
+    monkeypatch.setattr(reproduce, "run_trials", run_trials)
+    monkeypatch.setattr(reproduce, "aggregates", lambda rows: rows)
+    monkeypatch.setattr(reproduce, "markdown", lambda stats, seeds: "")
+    monkeypatch.setattr(reproduce, "write_results", lambda *args: None)
+    monkeypatch.setattr("experiments.plots.study_curves", lambda *args: None)
+    rows = reproduce.run(tmp_path / "out", seeds=2)
+    # four rooms (104 cells) before the open grid (81), each maze's 4-goal config first
+    configs = ["four_rooms_4goals", "four_rooms_8goals", "open_4goals", "open_8goals"]
+    assert started == [(c, s) for c in configs for s in (0, 1)]
+    table = ["open_4goals", "four_rooms_4goals", "open_8goals", "four_rooms_8goals"]
+    assert [(r["config"], r["seed"]) for r in rows] == [(c, s) for c in table for s in (0, 1)]
