@@ -9,6 +9,7 @@ finished trials (``resume``), placement by ``cpus_per_trial`` / ``gpus_per_trial
 
 from __future__ import annotations
 
+import logging
 import os
 from collections.abc import Callable
 from contextlib import contextmanager
@@ -77,6 +78,7 @@ def ray_session(engine: Engine):
     # the runs write their own metrics, TensorBoard events and checkpoints: Tune's per-trial
     # CSV / JSON / TensorBoard copies would only cost time
     os.environ.setdefault("TUNE_DISABLE_AUTO_CALLBACK_LOGGERS", "1")
+    logging.getLogger("ray.tune.analysis.experiment_analysis").addFilter(_without_metric_files)
     os.environ.setdefault("RAY_AIR_NEW_OUTPUT", "0")
     # Tune runs each trial in its own directory by default, where a relative config or maze
     # path (`ihrl sweep my.toml`, `maze = "mazes/x.txt"`) names nothing: trials started here
@@ -102,6 +104,13 @@ def ray_session(engine: Engine):
         yield tune
     finally:
         ray.shutdown()
+
+
+def _without_metric_files(record: logging.LogRecord) -> bool:
+    """Drops Tune's warning that a finished trial has no ``result.json`` or ``progress.csv``:
+    those are the copies switched off above, and the rows come from the trials' reports,
+    which the result grid holds in memory (one warning line per trial at every study's end)."""
+    return not record.getMessage().startswith("Failed to fetch metrics for")
 
 
 def resources(engine: Engine) -> dict:

@@ -137,7 +137,7 @@ def test_a_search_writes_a_best_config_that_trains(tmp_path):
 
 
 def test_a_ray_sweep_finds_a_config_and_maze_given_relative_to_the_working_directory(
-    tmp_path, monkeypatch
+    tmp_path, monkeypatch, capfd
 ):
     from experiments.cli import main
 
@@ -152,6 +152,9 @@ def test_a_ray_sweep_finds_a_config_and_maze_given_relative_to_the_working_direc
     assert main(["sweep", "corridor.toml", "--seeds", "1", "--out", "study"]) == 0
     rows = json.loads((tmp_path / "study" / "summary.json").read_text())["rows"]
     assert rows[0]["summary"]["train_win_rate"] is not None
+    # Tune's result grid warned of every trial's missing result.json (the copies the engine
+    # switches off): a study's end printed one alarming line per trial
+    assert "Failed to fetch metrics" not in capfd.readouterr().err
 
 
 @pytest.mark.parametrize("keep", [True, False])
