@@ -12,7 +12,9 @@ from __future__ import annotations
 import json
 import os
 import shutil
+import time
 import zipfile
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
@@ -102,6 +104,30 @@ def save(run_dir: Path, kind: str, state: dict, extra_files=None) -> None:
     os.replace(tmp, final)
     shutil.rmtree(old, ignore_errors=True)
     fsync_dir(run_dir)
+
+
+class Pacer:
+    """When a training loop checkpoints: at its first evaluation, then at every one while
+    saving is cheap, otherwise no sooner than keeps saving under ``share`` of the wall clock.
+    A large maze's checkpoint is mostly the master's table (8 * cells^2 * (K + 1) * K bytes:
+    700 MB on 41 x 41 rooms with 8 codes), whose save took longer than the training between
+    two evaluations. Resume is exact from any checkpoint, so an interruption loses at most
+    ``1 / share`` saves' time of work."""
+
+    def __init__(self, share: float = 0.1, clock: Callable[[], float] = time.perf_counter):
+        self.share, self.clock = share, clock
+        self.last_end: float | None = None
+        self.last_cost = 0.0
+
+    def due(self) -> bool:
+        return self.last_end is None or self.clock() - self.last_end >= self.last_cost / self.share
+
+    def save(self, write: Callable[[], None]) -> None:
+        """``write()`` the checkpoint, timing it for the next :meth:`due`."""
+        started = self.clock()
+        write()
+        self.last_end = self.clock()
+        self.last_cost = self.last_end - started
 
 
 def fsync_dir(path: Path) -> None:

@@ -1,7 +1,8 @@
 """``ihrl train grid``: the tabular hierarchy (Algorithm 1) on a grid maze, with a run directory.
 
 The loop is CleanRL-plain: step the batched envs, learn online, evaluate greedily every
-``eval_every`` vector steps, checkpoint atomically, and write the summary at the end.
+``eval_every`` vector steps, checkpoint atomically (paced, see :class:`checkpoint.Pacer`), and
+write the summary at the end.
 """
 
 from __future__ import annotations
@@ -253,8 +254,9 @@ def run(
     stop_at: int | None = None,
     on_row=None,
 ) -> dict | None:
-    """Train until solved or at the step cap, evaluating and checkpointing every
-    ``eval_every`` steps (``on_row(row)`` sees each evaluation: a search's early stopping).
+    """Train until solved or at the step cap, evaluating every ``eval_every`` steps
+    (``on_row(row)`` sees each evaluation: a search's early stopping) and checkpointing after
+    an evaluation as often as :class:`checkpoint.Pacer` allows, and at the end.
 
     ``stop_at`` ends the call early after a checkpoint (as an interruption would).
     """
@@ -267,6 +269,7 @@ def run(
         unit="step",
     )
     log = TensorBoardLog(run_dir)
+    pacer = checkpoint.Pacer()
     while not training.finished:
         started = time.perf_counter()
         for _ in range(min(config.eval_every, training.step_cap - training.iteration)):
@@ -277,12 +280,14 @@ def run(
         training.history.append(row)
         append_jsonl(run_dir / "metrics.jsonl", row)
         log.row(row, row["env_steps"])
-        checkpoint.save(run_dir, KIND, training.state())
+        stopping = stop_at is not None and training.iteration >= stop_at
+        if training.finished or stopping or pacer.due():
+            pacer.save(lambda: checkpoint.save(run_dir, KIND, training.state()))
         if on_row is not None:
             on_row(row)
         bar.update(row["iteration"] - bar.n)
         bar.set_postfix(win=f"{row['win_rate']:.2f}", mi=f"{row['mutual_information_nats']:.2f}")
-        if stop_at is not None and training.iteration >= stop_at and not training.finished:
+        if stopping and not training.finished:
             bar.close()
             log.close()
             return None

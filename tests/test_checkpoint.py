@@ -136,3 +136,20 @@ def test_a_run_on_a_maze_file_keeps_it_and_resumes_from_anywhere(tmp_path, monke
     config = json.loads((run / "config.json").read_text())
     assert (config["maze"], config["steps"]) == ("tiny.txt", 80)
     assert json.loads((run / "metrics.json").read_text())["env_steps"] == 80 * 4
+
+
+def test_the_pacer_saves_every_time_while_cheap_and_an_expensive_save_a_tenth_of_the_time():
+    now = [0.0]
+    pacer = checkpoint.Pacer(share=0.1, clock=lambda: now[0])
+
+    def write(cost):
+        return lambda: now.__setitem__(0, now[0] + cost)
+
+    assert pacer.due()  # the first evaluation always saves
+    pacer.save(write(0.0))
+    assert pacer.due()  # a free save: at every evaluation
+    pacer.save(write(2.0))  # a save of 2 s: the next after 20 s of training
+    now[0] += 19.9
+    assert not pacer.due()
+    now[0] += 0.1
+    assert pacer.due()

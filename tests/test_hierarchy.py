@@ -265,3 +265,39 @@ def test_a_larger_posterior_weight_no_longer_costs_the_goals(tmp_path):
     config.beta = 0.05
     summary = run(start(config, tmp_path), tmp_path, progress=False)
     assert summary["train_win_rate"] == 1.0
+
+
+def test_slow_saves_are_paced_yet_a_stop_and_the_end_checkpoint_and_resume_is_exact(
+    tmp_path, monkeypatch
+):
+    """A save that costs more than the training between evaluations (a large maze's master
+    table) is skipped until it is due, never at a stop or at the end, and resume still gives
+    the uninterrupted run's numbers."""
+    from experiments import checkpoint, train_grid
+
+    class SlowSaves(checkpoint.Pacer):  # each save looks like 1000 s; training takes none
+        def __init__(self):
+            self.now = 0.0
+            super().__init__(clock=lambda: self.now)
+
+        def save(self, write):
+            super().save(lambda: (write(), setattr(self, "now", self.now + 1000.0)))
+
+    saved_at, real_save = [], checkpoint.save
+
+    def counted_save(run_dir, kind, state):  # the evaluations each checkpoint holds
+        saved_at.append(len(state["history"]))
+        real_save(run_dir, kind, state)
+
+    monkeypatch.setattr(train_grid.checkpoint, "Pacer", SlowSaves)
+    monkeypatch.setattr(train_grid.checkpoint, "save", counted_save)
+    a, c = tmp_path / "a", tmp_path / "c"
+    full = run(start(tiny_config(steps=500, solved_patience=0), a), a, progress=False)
+    assert saved_at == [1, 5]  # the first evaluation and the end, none of the three between
+    saved_at.clear()
+    config = tiny_config(steps=500, solved_patience=0)
+    assert run(start(config, c), c, progress=False, stop_at=300) is None
+    assert saved_at == [1, 3]  # the first evaluation and the stop
+    resumed = run(resume(c), c, progress=False)
+    assert saved_at == [1, 3, 4, 5]  # a call saves at its first evaluation, as a start does
+    assert _strip_clock(resumed) == _strip_clock(full)

@@ -1,0 +1,78 @@
+"""One ``ihrl train`` command's wall clock at an earlier commit and at this working tree.
+
+    python docs/results/train_speed.py BASE_COMMIT OUT.json [--rounds N] -- TRAIN_ARGS...
+
+Runs ``ihrl train TRAIN_ARGS --out DIR`` at BASE_COMMIT (a temporary git worktree, imported
+first through PYTHONPATH) and at the working tree, alternating for N rounds; nothing else
+should run beside it. The run's own ``metrics.json`` must be identical but for its clock (a
+speed change that alters a result is a defect): the script stops with exit 1 where it is not.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[2]
+
+
+def train(tree: Path, args: list[str], out: Path) -> tuple[float, dict]:
+    env = {**os.environ, "PYTHONPATH": str(tree)}
+    command = [sys.executable, "-m", "experiments.cli", "train", *args, "--no-progress"]
+    started = time.perf_counter()
+    subprocess.run([*command, "--out", str(out)], cwd=ROOT, env=env, check=True)
+    wall = time.perf_counter() - started
+    summary = json.loads((out / "metrics.json").read_text())
+    return wall, {k: v for k, v in summary.items() if k != "wall_clock_s"}
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("base", help="the commit to compare with")
+    parser.add_argument("out", type=Path, help="where the timings go (JSON)")
+    parser.add_argument("--rounds", type=int, default=1, help="alternating pairs of runs")
+    parser.add_argument("train_args", nargs="+", help="after --: the ihrl train arguments")
+    args = parser.parse_args()
+    head = subprocess.run(
+        ["git", "-C", str(ROOT), "rev-parse", "HEAD"], capture_output=True, text=True, check=True
+    ).stdout.strip()
+    with tempfile.TemporaryDirectory() as tmp:
+        base_tree = Path(tmp) / "base"
+        add = ["git", "-C", str(ROOT), "worktree", "add", "--detach", str(base_tree), args.base]
+        subprocess.run(add, check=True, capture_output=True)
+        try:
+            walls: dict[str, list[float]] = {"base": [], "head": []}
+            summaries = {}
+            for r in range(args.rounds):
+                for name, tree in (("base", base_tree), ("head", ROOT)):
+                    wall, summary = train(tree, args.train_args, Path(tmp) / f"{name}{r}")
+                    walls[name].append(wall)
+                    summaries.setdefault(name, summary)
+                    print(f"round {r} {name}: {wall:.1f} s", flush=True)
+        finally:
+            remove = ["git", "-C", str(ROOT), "worktree", "remove", "--force", str(base_tree)]
+            subprocess.run(remove, check=False, capture_output=True)
+    identical = summaries["base"] == summaries["head"]
+    result = {
+        "base_commit": args.base,
+        "head_commit": head,
+        "train_args": args.train_args,
+        "cpus": os.cpu_count(),
+        "wall_clock_s": walls,
+        "base_over_head": min(walls["base"]) / min(walls["head"]),
+        "identical_results": identical,
+    }
+    args.out.write_text(json.dumps(result, indent=2) + "\n")
+    print(json.dumps(result, indent=2))
+    if not identical:
+        sys.exit(1)
+
+
+if __name__ == "__main__":
+    main()
