@@ -24,7 +24,9 @@ ROOT = Path(__file__).resolve().parents[2]
 
 def train(tree: Path, args: list[str], out: Path) -> tuple[float, dict]:
     env = {**os.environ, "PYTHONPATH": str(tree)}
-    command = [sys.executable, "-m", "experiments.cli", "train", *args, "--no-progress"]
+    # -P: the working directory (this tree, where relative paths in the arguments resolve)
+    # must not come before PYTHONPATH's tree on the import path
+    command = [sys.executable, "-P", "-m", "experiments.cli", "train", *args, "--no-progress"]
     started = time.perf_counter()
     subprocess.run([*command, "--out", str(out)], cwd=ROOT, env=env, check=True)
     wall = time.perf_counter() - started
