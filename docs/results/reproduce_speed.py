@@ -45,6 +45,45 @@ def reproduce(tree: Path, out: Path) -> dict:
     return json.loads(out.with_suffix(".json").read_text())
 
 
+def back_to_back(base: str, rounds: int, run, out: Path, **extra) -> None:
+    """``run(tree, tmp_dir, name, round) -> (wall_s, result)`` at ``base`` (a temporary git
+    worktree) and at the working tree, alternating for ``rounds``; the timings go to ``out``
+    (JSON, with ``extra``), and the two trees' first results must be equal (else exit 1)."""
+    head = subprocess.run(
+        ["git", "-C", str(ROOT), "rev-parse", "HEAD"], capture_output=True, text=True, check=True
+    ).stdout.strip()
+    with tempfile.TemporaryDirectory() as tmp:
+        base_tree = Path(tmp) / "base"
+        add = ["git", "-C", str(ROOT), "worktree", "add", "--detach", str(base_tree), base]
+        subprocess.run(add, check=True, capture_output=True)
+        try:
+            walls: dict[str, list[float]] = {"base": [], "head": []}
+            results = {}
+            for r in range(rounds):
+                for name, tree in (("base", base_tree), ("head", ROOT)):
+                    wall, result = run(tree, Path(tmp), name, r)
+                    walls[name].append(wall)
+                    results.setdefault(name, result)
+                    print(f"round {r} {name}: {wall:.1f} s", flush=True)
+        finally:
+            remove = ["git", "-C", str(ROOT), "worktree", "remove", "--force", str(base_tree)]
+            subprocess.run(remove, check=True)
+    identical = results["base"] == results["head"]
+    timings = {
+        "base_commit": base,
+        "head_commit": head,
+        **extra,
+        "cpus": os.cpu_count(),
+        "wall_clock_s": walls,
+        "base_over_head": min(walls["base"]) / min(walls["head"]),
+        "identical_results": identical,
+    }
+    out.write_text(json.dumps(timings, indent=2) + "\n")
+    print(json.dumps(timings, indent=2))
+    if not identical:
+        sys.exit("the two trees gave different results: a speed change must not change one")
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("base", help="the commit to compare with")
@@ -52,47 +91,16 @@ def main() -> None:
     parser.add_argument("--rounds", type=int, default=1, help="alternating pairs of runs")
     parser.add_argument("--keep", type=Path, help="keep the working tree's summary here")
     args = parser.parse_args()
-    head = subprocess.run(
-        ["git", "-C", str(ROOT), "rev-parse", "HEAD"], capture_output=True, text=True, check=True
-    ).stdout.strip()
-    with tempfile.TemporaryDirectory() as tmp:
-        base_tree = Path(tmp) / "base"
-        subprocess.run(
-            ["git", "-C", str(ROOT), "worktree", "add", "--detach", str(base_tree), args.base],
-            check=True,
-            capture_output=True,
-        )
-        try:
-            walls: dict[str, list[float]] = {"base": [], "head": []}
-            summaries = {}
-            for r in range(args.rounds):
-                for name, tree in (("base", base_tree), ("head", ROOT)):
-                    out = Path(tmp) / f"{name}{r}"
-                    summary = reproduce(tree, out)
-                    if name == "head" and r == 0 and args.keep:
-                        for suffix in (".json", ".md"):
-                            shutil.copyfile(out.with_suffix(suffix), args.keep.with_suffix(suffix))
-                    walls[name].append(summary["wall_clock_s"])
-                    summaries.setdefault(name, without_clocks(summary))
-                    print(f"round {r} {name}: {summary['wall_clock_s']:.0f} s", flush=True)
-        finally:
-            subprocess.run(
-                ["git", "-C", str(ROOT), "worktree", "remove", "--force", str(base_tree)],
-                check=True,
-            )
-    identical = summaries["base"] == summaries["head"]
-    result = {
-        "base_commit": args.base,
-        "head_commit": head,
-        "cpus": os.cpu_count(),
-        "wall_clock_s": walls,
-        "base_over_head": min(walls["base"]) / min(walls["head"]),
-        "identical_results": identical,
-    }
-    args.out.write_text(json.dumps(result, indent=2) + "\n")
-    print(json.dumps(result, indent=2))
-    if not identical:
-        sys.exit("the two trees gave different results: a speed change must not change one")
+
+    def run(tree: Path, tmp: Path, name: str, r: int) -> tuple[float, dict]:
+        out = tmp / f"{name}{r}"
+        summary = reproduce(tree, out)
+        if name == "head" and r == 0 and args.keep:
+            for suffix in (".json", ".md"):
+                shutil.copyfile(out.with_suffix(suffix), args.keep.with_suffix(suffix))
+        return summary["wall_clock_s"], without_clocks(summary)
+
+    back_to_back(args.base, args.rounds, run, args.out)
 
 
 if __name__ == "__main__":

@@ -15,11 +15,10 @@ import json
 import os
 import subprocess
 import sys
-import tempfile
 import time
 from pathlib import Path
 
-ROOT = Path(__file__).resolve().parents[2]
+from reproduce_speed import ROOT, back_to_back  # this folder is the script's import path
 
 
 def train(tree: Path, args: list[str], out: Path) -> tuple[float, dict]:
@@ -41,39 +40,13 @@ def main() -> None:
     parser.add_argument("--rounds", type=int, default=1, help="alternating pairs of runs")
     parser.add_argument("train_args", nargs="+", help="after --: the ihrl train arguments")
     args = parser.parse_args()
-    head = subprocess.run(
-        ["git", "-C", str(ROOT), "rev-parse", "HEAD"], capture_output=True, text=True, check=True
-    ).stdout.strip()
-    with tempfile.TemporaryDirectory() as tmp:
-        base_tree = Path(tmp) / "base"
-        add = ["git", "-C", str(ROOT), "worktree", "add", "--detach", str(base_tree), args.base]
-        subprocess.run(add, check=True, capture_output=True)
-        try:
-            walls: dict[str, list[float]] = {"base": [], "head": []}
-            summaries = {}
-            for r in range(args.rounds):
-                for name, tree in (("base", base_tree), ("head", ROOT)):
-                    wall, summary = train(tree, args.train_args, Path(tmp) / f"{name}{r}")
-                    walls[name].append(wall)
-                    summaries.setdefault(name, summary)
-                    print(f"round {r} {name}: {wall:.1f} s", flush=True)
-        finally:
-            remove = ["git", "-C", str(ROOT), "worktree", "remove", "--force", str(base_tree)]
-            subprocess.run(remove, check=False, capture_output=True)
-    identical = summaries["base"] == summaries["head"]
-    result = {
-        "base_commit": args.base,
-        "head_commit": head,
-        "train_args": args.train_args,
-        "cpus": os.cpu_count(),
-        "wall_clock_s": walls,
-        "base_over_head": min(walls["base"]) / min(walls["head"]),
-        "identical_results": identical,
-    }
-    args.out.write_text(json.dumps(result, indent=2) + "\n")
-    print(json.dumps(result, indent=2))
-    if not identical:
-        sys.exit(1)
+    back_to_back(
+        args.base,
+        args.rounds,
+        lambda tree, tmp, name, r: train(tree, args.train_args, tmp / f"{name}{r}"),
+        args.out,
+        train_args=args.train_args,
+    )
 
 
 if __name__ == "__main__":
