@@ -112,7 +112,7 @@ class Pacer:
     A large maze's checkpoint is mostly the master's table (8 * cells^2 * (K + 1) * K bytes:
     700 MB on 41 x 41 rooms with 8 codes), whose save took longer than the training between
     two evaluations. Resume is exact from any checkpoint, so an interruption loses at most
-    ``1 / share`` saves' time of work."""
+    the training of the last save's time over ``share`` (ten saves' time by default)."""
 
     def __init__(self, share: float = 0.1, clock: Callable[[], float] = time.perf_counter):
         self.share, self.clock = share, clock
