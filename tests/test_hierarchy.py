@@ -271,8 +271,8 @@ def test_slow_saves_are_paced_yet_a_stop_and_the_end_checkpoint_and_resume_is_ex
     tmp_path, monkeypatch
 ):
     """A save that costs more than the training between evaluations (a large maze's master
-    table) is skipped until it is due, never at a stop or at the end, and resume still gives
-    the uninterrupted run's numbers."""
+    table) is skipped until it is due, but never at a stop or at the end, and resume still
+    gives the uninterrupted run's numbers."""
     from experiments import checkpoint, train_grid
 
     class SlowSaves(checkpoint.Pacer):  # each save looks like 1000 s; training takes none
