@@ -8,12 +8,16 @@ from agents.episode import Episode
 from agents.posterior import SnippetPosterior
 
 
-def snippets_of(episodes: list[Episode], window: int) -> tuple[np.ndarray, np.ndarray]:
-    """Every step's window of the last ``window`` (state, action) pairs, and its code."""
+def snippets_of(
+    episodes: list[Episode], window: int, ahead: bool = False
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Every step's window of the last ``window`` (state, action) pairs, or with ``ahead`` of
+    the next ``window`` from it on, and its code (-1 pads outside the episode)."""
     states, actions, codes = [], [], []
+    pad = [-1] * (window - 1)
     for ep in episodes:
-        s = np.array([-1] * (window - 1) + ep.states, dtype=np.int64)
-        a = np.array([-1] * (window - 1) + ep.actions, dtype=np.int64)
+        s = np.array(ep.states + pad if ahead else pad + ep.states, dtype=np.int64)
+        a = np.array(ep.actions + pad if ahead else pad + ep.actions, dtype=np.int64)
         for t in range(len(ep.states)):
             states.append(s[t : t + window])
             actions.append(a[t : t + window])
@@ -31,7 +35,7 @@ def interpretability(
     """Posterior accuracy and I(c; xi) on the snippets of ``episodes`` (tabular posterior),
     per step and per episode (:func:`per_episode_weights`), with the most any posterior could
     reach on those same snippets."""
-    states, actions, codes = snippets_of(episodes, posterior.window)
+    states, actions, codes = snippets_of(episodes, posterior.window, posterior.ahead)
     tokens = posterior.tokens(states, actions)
     log_q = posterior.log_probs(tokens) if len(codes) else np.zeros((0, n_codes))
     lengths = [len(ep.states) for ep in episodes]

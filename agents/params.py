@@ -88,6 +88,12 @@ class TabularParams(CoreParams):
         "assignment giving no code more than its share (its values decide which); greedy: "
         "each goal's own best code (goals can collapse onto one code)",
     )
+    snippet_ahead: bool = param(
+        False,
+        "each step's snippet is the window of the next L (cell, move) pairs, padded after the "
+        "episode's end, not the last L padded before its start: codes that leave the start "
+        "together are told apart by where they go next (fixed code mode only)",
+    )
 
 
 @dataclass

@@ -1,7 +1,8 @@
 """q(c | xi): which latent code produced this snippet? Its log-likelihood is the MI reward.
 
-A snippet is the window of the last L (state, action) pairs; positions before the start of an
-episode hold a padding token. Everything is batched: one forward pass scores a whole rollout.
+A snippet is the window of the last L (state, action) pairs, positions before the start of an
+episode holding a padding token; or, ``ahead``, of the next L pairs, padded after its end.
+Everything is batched: one forward pass scores a whole rollout.
 """
 
 from __future__ import annotations
@@ -31,14 +32,22 @@ class CodePosterior(nn.Module):
 
 
 class SnippetPosterior(CodePosterior):
-    """Embed each (state, action) token, concatenate the window, MLP -> K logits."""
+    """Embed each (state, action) token, concatenate the window, MLP -> K logits. ``ahead``:
+    the snippet of a step starts there (:func:`agents.metrics.snippets_of`)."""
 
     def __init__(
-        self, n_states: int, n_actions: int, window: int, n_codes: int, hidden: int = 64
+        self,
+        n_states: int,
+        n_actions: int,
+        window: int,
+        n_codes: int,
+        hidden: int = 64,
+        ahead: bool = False,
     ) -> None:
         super().__init__(n_codes)
         self.n_states, self.n_actions, self.window = n_states, n_actions, window
-        self.pad = n_states * n_actions  # token id of "before the episode started"
+        self.ahead = ahead
+        self.pad = n_states * n_actions  # token id of "outside the episode"
         self.embed = nn.Embedding(self.pad + 1, hidden)
         self.head = nn.Sequential(nn.ReLU(), nn.Linear(hidden * window, hidden), nn.ReLU())
         self.out = nn.Linear(hidden, n_codes)

@@ -416,7 +416,8 @@ class HierarchyRunner:
         self.agent.seen_next[states, actions] = nxt
         if self.posterior is not None:  # the window is what the posterior reads
             run.push_window(states, actions)
-        terms = self._reward_terms(r_env, previous, self.codes, first)
+        done = terminated | truncated
+        terms = self._reward_terms(r_env, previous, self.codes, first, done)
         if learn_worker:
             moved = (self.copy, states, self.codes.copy(), actions, terms.total, nxt, terminated)
             if not live.all():
@@ -429,7 +430,6 @@ class HierarchyRunner:
         if learn_master:
             self.seg.add(terms.master, self.params.gamma)
         run.add(states, actions, self.codes, terms)
-        done = terminated | truncated
         if done.any():
             if learn_master:
                 # fixed mode: a truncated episode is over for the master too; its end state
@@ -534,18 +534,49 @@ class HierarchyRunner:
         """One key per (copy, state, followed code): the groups of the equipartition."""
         return np.ravel_multi_index((cps, states, held), self._decision_shape)
 
-    def _reward_terms(self, r_env, previous, codes, first) -> RewardTerms:
+    def _reward_terms(self, r_env, previous, codes, first, done) -> RewardTerms:
         p = self.params
         if self.posterior is not None and p.beta != 0.0:
-            tokens = self.posterior.tokens(self.running.hist_s, self.running.hist_a)
-            log_q = self.posterior.log_probs(tokens)[np.arange(len(codes)), codes]
-            r_post = posterior_reward(log_q, self.posterior.log_marginal(codes), p.codes)
-            if self.posterior_trainer is not None:
-                self.posterior_trainer.add(tokens, codes)
+            r_post = self._posterior_terms(codes, done)
         else:
             r_post = np.zeros_like(r_env)
         r_plan = planner_reward(previous, codes, first)
         return RewardTerms(r_env, r_post, r_plan, p.beta, p.lam)
+
+    def _posterior_terms(self, codes, done) -> np.ndarray:
+        """Each snippet's posterior reward, paid once, at the step that completes it: the
+        window ending here. Ahead, a window is a step's snippet only once it is full (it
+        starts L - 1 steps back), and an episode's last step also pays for the windows that
+        start in its last L - 1 steps, padded after its end; every step's snippet of
+        :func:`agents.metrics.snippets_of` is then paid exactly once."""
+        run, posterior = self.running, self.posterior
+        tokens = posterior.tokens(run.hist_s, run.hist_a)
+        if not posterior.ahead:
+            return self._score(tokens, codes)
+        rows = np.flatnonzero(run.hist_s[:, 0] >= 0)
+        snippets = tokens[rows]
+        ended = np.flatnonzero(done)
+        if len(ended) and self.window > 1:
+            window = self.window
+            # the window starting j steps before the end: the last j pairs, then pads
+            tails = np.full((len(ended), window - 1, window), posterior.pad, dtype=np.int64)
+            for j in range(1, window):
+                tails[:, j - 1, :j] = tokens[ended, window - j :]
+            inside = run.hist_s[ended, window - 1 :: -1][:, : window - 1] >= 0
+            row, j = np.nonzero(inside)
+            rows = np.concatenate([rows, ended[row]])
+            snippets = np.concatenate([snippets, tails[row, j]])
+        r_post = np.zeros(len(codes))
+        np.add.at(r_post, rows, self._score(snippets, codes[rows]))
+        return r_post
+
+    def _score(self, tokens: np.ndarray, codes: np.ndarray) -> np.ndarray:
+        """log q(c | snippet) - log p(c), capped (:func:`posterior_reward`); the snippets join
+        the posterior's training data."""
+        log_q = self.posterior.log_probs(tokens)[np.arange(len(codes)), codes]
+        if self.posterior_trainer is not None:
+            self.posterior_trainer.add(tokens, codes)
+        return posterior_reward(log_q, self.posterior.log_marginal(codes), self.params.codes)
 
     def _close_segments(self, mask, end_states, terminal) -> None:
         """Queue the segments of envs in ``mask`` for the master's next update."""

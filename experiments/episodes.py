@@ -32,12 +32,12 @@ def tabular_recorded(training, records: list[Episode]) -> list[RecordedEpisode]:
     from agents.metrics import snippets_of
     from agents.tabular import visited_states
 
-    spec, window = training.spec, training.config.window
+    spec, posterior = training.spec, training.posterior
     cells = np.array(spec.free_cells, dtype=float)[:, ::-1]
     episodes = []
     for ep in records:
-        states, actions, codes = snippets_of([ep], window)
-        log_q = training.posterior.log_probs(training.posterior.tokens(states, actions))
+        states, actions, codes = snippets_of([ep], posterior.window, posterior.ahead)
+        log_q = posterior.log_probs(posterior.tokens(states, actions))
         episodes.append(
             RecordedEpisode(
                 points=cells[visited_states(spec, ep)],

@@ -113,6 +113,13 @@ class GridConfig(TabularParams):
         False, "write training.rrd: each evaluation's greedy paths over env steps"
     )
 
+    def validate(self) -> None:
+        if self.snippet_ahead and self.code_mode != "fixed":
+            raise ConfigError(
+                "snippet_ahead reads where a code goes next, which a re-selection may change: "
+                "use code_mode fixed, or leave snippet_ahead off"
+            )
+
     def resolve_maze(self) -> MazeSpec:
         spec = load_maze(self.maze)
         if self.train_goals:

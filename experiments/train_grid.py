@@ -53,7 +53,12 @@ class GridTraining:
             switch_cost=config.lam,
         )
         self.posterior = SnippetPosterior(
-            spec.n_states, 4, config.window, config.codes, hidden=config.posterior_hidden
+            spec.n_states,
+            4,
+            config.window,
+            config.codes,
+            hidden=config.posterior_hidden,
+            ahead=config.snippet_ahead,
         )
         self.trainer = PosteriorTrainer(
             self.posterior,

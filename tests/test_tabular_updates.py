@@ -168,6 +168,63 @@ def test_snippets_align_each_step_with_its_last_l_moves():
     assert codes.tolist() == [1, 1, 0]
 
 
+def test_snippets_ahead_align_each_step_with_its_next_l_moves():
+    ep = Episode(
+        goal=0, success=True, length=3, codes=[1, 1, 1], states=[4, 5, 6], actions=[0, 1, 2]
+    )
+    states, actions, codes = snippets_of([ep], window=2, ahead=True)
+    assert states.tolist() == [[4, 5], [5, 6], [6, -1]]
+    assert actions.tolist() == [[0, 1], [1, 2], [2, -1]]
+    assert codes.tolist() == [1, 1, 1]
+
+
+def test_a_shared_first_step_is_told_apart_by_a_window_ahead():
+    """Two codes leave the start by the same move and part at the second: behind, the first
+    step is a coin flip (log 2 / 2 of log 2 per step); ahead, it holds the parting move."""
+    fork = [
+        Episode(goal=c, success=True, length=2, codes=[c, c], states=[1, 2], actions=[0, c])
+        for c in (0, 1)
+    ]
+    for ahead, expected in ((False, np.log(2) / 2), (True, np.log(2))):
+        states, actions, codes = snippets_of(fork, window=2, ahead=ahead)
+        info = rollout_information(np.where(states < 0, 99, states * 4 + actions), codes)
+        assert info["mutual_information_ceiling_nats"] == pytest.approx(expected)
+
+
+@pytest.mark.parametrize("ahead", [False, True])
+@pytest.mark.parametrize("length", [3, 7])
+def test_every_step_snippet_is_paid_once_with_its_capped_reward(ahead, length):
+    """One episode, truncated after 3 or 7 steps (shorter and longer than the window of 4),
+    with a fixed posterior: the snippets the runner pays for and hands the posterior's
+    trainer are exactly the episode's snippets of :func:`snippets_of`, and its posterior
+    return is their capped rewards' sum."""
+    from agents.posterior import PosteriorTrainer, SnippetPosterior
+    from agents.rewards import posterior_reward
+
+    spec = MazeSpec.from_text("##############\n#S..........G#\n##############")
+    params = TabularParams(codes=2, window=4, beta=1.0, snippet_ahead=ahead, worker_init=0.0)
+    posterior = SnippetPosterior(spec.n_states, 4, 4, 2, hidden=8, ahead=ahead)
+    trainer = PosteriorTrainer(posterior, 1e-3, 1000, 8, np.random.default_rng(0))
+    agent = TabularHierarchy(spec.n_states, spec.n_states, 4, 2, 1.0, 0.0)
+    env = BatchedGridMaze(spec, 1, max_episode_steps=length)
+    goal = np.array([spec.index(spec.goals[0])])
+    runner = HierarchyRunner(
+        agent, env, params, posterior, np.random.default_rng(0), goal,
+        posterior_trainer=trainer, record=True,
+    )  # fmt: skip
+    for _ in range(length):
+        runner.step(0.0, 0.5, learn_master=False)
+    (episode,) = runner.take_episodes()
+    assert episode.length == length
+    states, actions, codes = snippets_of([episode], 4, ahead)
+    tokens = posterior.tokens(states, actions)
+    paid = trainer.tokens[: trainer.size]
+    assert sorted(map(tuple, paid.tolist())) == sorted(map(tuple, tokens.tolist()))
+    log_q = posterior.log_probs(tokens)[np.arange(length), codes]
+    expected = posterior_reward(log_q, posterior.log_marginal(codes), 2).sum()
+    assert episode.returns["posterior"] == pytest.approx(expected)
+
+
 def test_fixed_mode_truncation_does_not_bootstrap_the_master():
     spec = MazeSpec.from_text(OPEN)
     params = TabularParams(codes=2, master_init=1.0, worker_init=0.0, master_lr=1.0)

@@ -17,19 +17,35 @@ probe() {  # name, seeds (N: 0 to N-1; A:B: A to B-1), then `ihrl train grid` ar
     ihrl train grid "$@" --seed "$s" --out "$out/$name/seed$s" --no-progress > /dev/null
   done
 }
-probe open_8goals_reselect 5 --config open_8goals --code-mode reselect
-probe four_rooms_4goals_beta0.01_window1 5 --config four_rooms_4goals --beta 0.01 --window 1
-probe four_rooms_8goals_beta0.01_window1 5 --config four_rooms_8goals --beta 0.01 --window 1
-probe four_rooms_4goals_beta0.01 5 --config four_rooms_4goals --beta 0.01
-probe four_rooms_4goals_beta0.15 5 --config four_rooms_4goals --beta 0.15
-probe four_rooms_4goals_beta0.2 5 --config four_rooms_4goals --beta 0.2
-probe four_rooms_4goals_beta0.3 5 --config four_rooms_4goals --beta 0.3
-probe four_rooms_8goals_beta0.15 5 --config four_rooms_8goals --beta 0.15
-probe four_rooms_8goals_beta0.2 5 --config four_rooms_8goals --beta 0.2
-probe four_rooms_4goals_seeds5to9 5:10 --config four_rooms_4goals
-probe four_rooms_8goals_seeds5to9 5:10 --config four_rooms_8goals
-probe four_rooms_4goals_seeds5to9_constant_lr 5:10 --config four_rooms_4goals --worker-lr-decay 1
-probe four_rooms_8goals_seeds5to9_constant_lr 5:10 --config four_rooms_8goals --worker-lr-decay 1
+# the study configs read the moves ahead; these probes predate that and keep the window of the
+# last 4 moves they were measured with
+behind=(--no-snippet-ahead --window 4)
+probe open_8goals_reselect 5 --config open_8goals "${behind[@]}" --code-mode reselect
+probe four_rooms_4goals_beta0.01_window1 5 --config four_rooms_4goals "${behind[@]}" --beta 0.01 --window 1
+probe four_rooms_8goals_beta0.01_window1 5 --config four_rooms_8goals "${behind[@]}" --beta 0.01 --window 1
+probe four_rooms_4goals_beta0.01 5 --config four_rooms_4goals "${behind[@]}" --beta 0.01
+probe four_rooms_4goals_beta0.15 5 --config four_rooms_4goals "${behind[@]}" --beta 0.15
+probe four_rooms_4goals_beta0.2 5 --config four_rooms_4goals "${behind[@]}" --beta 0.2
+probe four_rooms_4goals_beta0.3 5 --config four_rooms_4goals "${behind[@]}" --beta 0.3
+probe four_rooms_8goals_beta0.15 5 --config four_rooms_8goals "${behind[@]}" --beta 0.15
+probe four_rooms_8goals_beta0.2 5 --config four_rooms_8goals "${behind[@]}" --beta 0.2
+probe four_rooms_4goals_seeds5to9 5:10 --config four_rooms_4goals "${behind[@]}"
+probe four_rooms_8goals_seeds5to9 5:10 --config four_rooms_8goals "${behind[@]}"
+probe four_rooms_4goals_seeds5to9_constant_lr 5:10 --config four_rooms_4goals "${behind[@]}" --worker-lr-decay 1
+probe four_rooms_8goals_seeds5to9_constant_lr 5:10 --config four_rooms_8goals "${behind[@]}" --worker-lr-decay 1
+# the snippet's alignment and length on four rooms (docs/grid.md, "MI on the study mazes"):
+# ahead with windows of 4 and 8 (the configs: 6), behind with 6, seeds 5-9 as the configs are
+probe four_rooms_4goals_ahead_window4 5 --config four_rooms_4goals --window 4
+probe four_rooms_8goals_ahead_window4 5 --config four_rooms_8goals --window 4
+probe four_rooms_4goals_ahead_window8 5 --config four_rooms_4goals --window 8
+probe four_rooms_8goals_ahead_window8 5 --config four_rooms_8goals --window 8
+probe four_rooms_4goals_behind_window6 5 --config four_rooms_4goals --no-snippet-ahead
+probe four_rooms_8goals_behind_window6 5 --config four_rooms_8goals --no-snippet-ahead
+probe four_rooms_4goals_seeds5to9_ahead 5:10 --config four_rooms_4goals
+probe four_rooms_8goals_seeds5to9_ahead 5:10 --config four_rooms_8goals
+# ... and on the large mazes with every other default (a window of 4)
+probe nine_rooms_ahead 5 --maze nine_rooms --codes 8 --snippet-ahead
+probe sixteen_rooms_ahead 5 --maze sixteen_rooms --codes 8 --snippet-ahead
 # the large mazes: the defaults, then without the posterior weight's scaling (beta_horizon 0),
 # then the previous defaults (gamma 0.95, beta unscaled)
 prev=(--gamma 0.95 --beta-horizon 0)

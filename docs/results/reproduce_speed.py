@@ -1,13 +1,15 @@
 """The reproduction's wall clock at an earlier commit and at this working tree, back to back.
 
     python docs/results/reproduce_speed.py BASE_COMMIT OUT.json [--rounds N] [--keep FILE.json]
+        [--results-differ]
 
 Runs ``ihrl reproduce`` (both study mazes, 5 seeds, Ray on every core) at BASE_COMMIT (a
 temporary git worktree, imported first through PYTHONPATH, Ray's workers too) and at the
 working tree, alternating for N rounds, nothing else should run beside it. Machines differ
 2-3x between sessions, so only the ratio within one run says what a change bought. Every
 number but the wall clocks must be identical (a speed change that alters a result is a
-defect): the script checks the summaries and stops with exit 1 where they differ. With
+defect): the script checks the summaries and stops with exit 1 where they differ, unless
+``--results-differ`` says the working tree changes the algorithm (its cost is measured). With
 ``--keep``, the working tree's first summary is kept there (``.json`` and ``.md``), as
 ``ihrl reproduce --results FILE.json`` writes it.
 """
@@ -45,10 +47,13 @@ def reproduce(tree: Path, out: Path) -> dict:
     return json.loads(out.with_suffix(".json").read_text())
 
 
-def back_to_back(base: str, rounds: int, run, out: Path, **extra) -> None:
+def back_to_back(
+    base: str, rounds: int, run, out: Path, same_results: bool = True, **extra
+) -> None:
     """``run(tree, tmp_dir, name, round) -> (wall_s, result)`` at ``base`` (a temporary git
     worktree) and at the working tree, alternating for ``rounds``; the timings go to ``out``
-    (JSON, with ``extra``), and the two trees' first results must be equal (else exit 1)."""
+    (JSON, with ``extra``), and the two trees' first results must be equal (else exit 1)
+    unless ``same_results`` is off (what a change of the algorithm costs)."""
     head = subprocess.run(
         ["git", "-C", str(ROOT), "rev-parse", "HEAD"], capture_output=True, text=True, check=True
     ).stdout.strip()
@@ -80,7 +85,7 @@ def back_to_back(base: str, rounds: int, run, out: Path, **extra) -> None:
     }
     out.write_text(json.dumps(timings, indent=2) + "\n")
     print(json.dumps(timings, indent=2))
-    if not identical:
+    if same_results and not identical:
         sys.exit("the two trees gave different results: a speed change must not change one")
 
 
@@ -90,6 +95,11 @@ def main() -> None:
     parser.add_argument("out", type=Path, help="where the timings go (JSON)")
     parser.add_argument("--rounds", type=int, default=1, help="alternating pairs of runs")
     parser.add_argument("--keep", type=Path, help="keep the working tree's summary here")
+    parser.add_argument(
+        "--results-differ",
+        action="store_true",
+        help="the working tree changes the algorithm: time both, do not require equal results",
+    )
     args = parser.parse_args()
 
     def run(tree: Path, tmp: Path, name: str, r: int) -> tuple[float, dict]:
@@ -100,7 +110,7 @@ def main() -> None:
                 shutil.copyfile(out.with_suffix(suffix), args.keep.with_suffix(suffix))
         return summary["wall_clock_s"], without_clocks(summary)
 
-    back_to_back(args.base, args.rounds, run, args.out)
+    back_to_back(args.base, args.rounds, run, args.out, same_results=not args.results_differ)
 
 
 if __name__ == "__main__":
