@@ -117,7 +117,7 @@ class GridConfig(TabularParams):
         if self.snippet_ahead and self.code_mode != "fixed":
             raise ConfigError(
                 "snippet_ahead reads where a code goes next, which a re-selection may change: "
-                "use code_mode fixed, or leave snippet_ahead off"
+                "use code_mode fixed, or turn snippet_ahead off (--no-snippet-ahead)"
             )
 
     def resolve_maze(self) -> MazeSpec:
