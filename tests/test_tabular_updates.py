@@ -208,10 +208,10 @@ def test_every_step_snippet_is_paid_once_with_its_capped_reward(ahead, length):
     agent = TabularHierarchy(spec.n_states, spec.n_states, 4, 2, 1.0, 0.0)
     env = BatchedGridMaze(spec, 1, max_episode_steps=length)
     goal = np.array([spec.index(spec.goals[0])])
+    rng = np.random.default_rng(0)
     runner = HierarchyRunner(
-        agent, env, params, posterior, np.random.default_rng(0), goal,
-        posterior_trainer=trainer, record=True,
-    )  # fmt: skip
+        agent, env, params, posterior, rng, goal, posterior_trainer=trainer, record=True
+    )
     for _ in range(length):
         runner.step(0.0, 0.5, learn_master=False)
     (episode,) = runner.take_episodes()
