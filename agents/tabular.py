@@ -553,17 +553,17 @@ class HierarchyRunner:
         tokens = posterior.tokens(run.hist_s, run.hist_a)
         if not posterior.ahead:
             return self._score(tokens, codes)
-        rows = np.flatnonzero(run.hist_s[:, 0] >= 0)
+        window, steps = self.window, run.t + 1  # each episode's steps, this one included
+        rows = np.flatnonzero(steps >= window)
         snippets = tokens[rows]
         ended = np.flatnonzero(done)
-        if len(ended) and self.window > 1:
-            window = self.window
+        if len(ended) and window > 1:
             # the window starting j steps before the end: the last j pairs, then pads
             tails = np.full((len(ended), window - 1, window), posterior.pad, dtype=np.int64)
             for j in range(1, window):
                 tails[:, j - 1, :j] = tokens[ended, window - j :]
-            inside = run.hist_s[ended, window - 1 :: -1][:, : window - 1] >= 0
-            row, j = np.nonzero(inside)
+            # (row, j - 1) of the windows that start inside their episode
+            row, j = np.nonzero(np.arange(1, window) <= steps[ended, None])
             rows = np.concatenate([rows, ended[row]])
             snippets = np.concatenate([snippets, tails[row, j]])
         r_post = np.zeros(len(codes))

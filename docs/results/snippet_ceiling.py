@@ -18,8 +18,6 @@ import math
 import tempfile
 from pathlib import Path
 
-import numpy as np
-
 from agents.metrics import rollout_information, snippets_of
 from experiments.config import build_config, config_path
 from experiments.rundir import write_json
@@ -40,8 +38,7 @@ def ceilings(training) -> dict[str, float]:
     for ahead in (False, True):
         for window in WINDOWS:
             states, actions, codes = snippets_of(episodes, window, ahead)
-            tokens = np.where(states < 0, posterior.pad, states * posterior.n_actions + actions)
-            info = rollout_information(tokens, codes)
+            info = rollout_information(posterior.tokens(states, actions), codes)
             name = f"{'ahead' if ahead else 'behind'}_window{window}"
             out[name] = info["mutual_information_ceiling_nats"] / log_k
     out["code_entropy"] = info["code_entropy_nats"] / log_k
