@@ -47,6 +47,12 @@ class CoreParams:
     reselect_every: int = param(4, "m, steps between re-selections (reselect mode)", low=1)
     beta: float = param(0.01, "weight of the posterior (MI) reward", low=0.0, high=100.0)
     lam: float = param(0.05, "weight of the planner's switch penalty", low=0.0, high=100.0)
+    snippet_ahead: bool = param(
+        False,
+        "each step's snippet is the window of the next L (position, action) pairs, padded "
+        "after the episode's end, not the last L padded before its start: codes that leave "
+        "the start together are told apart by where they go next (fixed code mode only)",
+    )
 
 
 def redefault(cls: type, name: str, default: Any, help: str | None = None) -> Any:
@@ -87,12 +93,6 @@ class TabularParams(CoreParams):
         "equipartition: the master's codes for the training goals at a decision are the best "
         "assignment giving no code more than its share (its values decide which); greedy: "
         "each goal's own best code (goals can collapse onto one code)",
-    )
-    snippet_ahead: bool = param(
-        False,
-        "each step's snippet is the window of the next L (cell, move) pairs, padded after the "
-        "episode's end, not the last L padded before its start: codes that leave the start "
-        "together are told apart by where they go next (fixed code mode only)",
     )
 
 

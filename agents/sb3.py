@@ -157,11 +157,16 @@ class CodeConditionedEnv(gym.Wrapper):
     def snippets(self, start: int, stop: int) -> np.ndarray:
         """(stop - start, L, D) snippets of steps start .. stop - 1 of the running episode:
         step t's is rows t .. t + L - 1, read through strides (a third of the time
-        ``sliding_window_view`` takes, which checks its arguments at every call)."""
+        ``sliding_window_view`` takes, which checks its arguments at every call). With
+        ``snippet_ahead`` step t's is its own and the next L - 1 steps' tokens, padded after
+        the end: known only once the episode has ended, when it is asked for."""
         window = self.hierarchy.params.window
         if not 0 <= start <= stop <= len(self._tokens) - window + 1:  # strides do not check
             raise IndexError(f"snippets {start}..{stop} outside the episode's {self._t} steps")
         rows = self._tokens[start:]
+        if self.hierarchy.params.snippet_ahead:
+            steps = self._tokens[window - 1 + start : window - 1 + self._t]
+            rows = np.concatenate([steps, np.zeros((window - 1, steps.shape[1]), steps.dtype)])
         shape = (stop - start, window, rows.shape[1])
         strides = (rows.strides[0], *rows.strides)
         return np.lib.stride_tricks.as_strided(rows, shape, strides, writeable=False).copy()
@@ -286,13 +291,19 @@ class IntrinsicReplayBuffer(DictReplayBuffer):
         snippet_shape: tuple[int, int],
         goal_dim: int,
         relabel_ratio: float = 0.0,
+        ahead: bool = False,
         **kwargs,
     ) -> None:
         super().__init__(*args, **kwargs)
         if self.buffer_size * self.n_envs >= 2**24:
             raise ValueError("IntrinsicReplayBuffer holds at most 2**24 transitions")
         shape = (self.buffer_size, self.n_envs)
-        self.snippets = np.zeros((*shape, *snippet_shape), dtype=np.float32)
+        self.window, self.ahead = snippet_shape[0], ahead
+        if ahead:  # each step's own token; its snippet is built from the next rows when read
+            self.tokens = np.zeros((*shape, snippet_shape[1]), dtype=np.float32)
+            self.steps_left = np.zeros(shape, dtype=np.int64)  # to its episode's end; 0: running
+        else:  # each step's window of the last L tokens, as the wrapper handed it over
+            self.snippets = np.zeros((*shape, *snippet_shape), dtype=np.float32)
         self.env_rewards = np.zeros(shape, dtype=np.float32)
         self.worker_rewards = np.zeros(shape, dtype=np.float32)  # env + lambda * planner
         self.next_achieved = np.zeros((*shape, goal_dim), dtype=np.float32)
@@ -353,11 +364,16 @@ class IntrinsicReplayBuffer(DictReplayBuffer):
             if self.full and self.ep_length[pos, e]:  # overwriting an old episode: retire it
                 end = self.ep_start[pos, e] + self.ep_length[pos, e]
                 self.ep_length[np.arange(pos, end) % self.buffer_size, e] = 0
-            self.snippets[pos, e] = info["snippet"]
+            if self.ahead:
+                self.tokens[pos, e] = info["snippet"][-1]
+            else:
+                self.snippets[pos, e] = info["snippet"]
             self.env_rewards[pos, e] = info["env_reward"]
             self.next_achieved[pos, e] = info["achieved_goal"].reshape(-1)
         self.worker_rewards[pos] = reward
         self.ep_start[pos] = self._current_ep_start
+        if self.ahead:
+            self.steps_left[pos] = 0
         super().add(obs, next_obs, action, pos * self.n_envs + self._env_ids, done, infos)
         if self.hierarchy is None or self.hierarchy.params.code_mode == "reselect":
             # a re-selection put the next code in next_obs (fixed mode: it is the acting one)
@@ -370,7 +386,10 @@ class IntrinsicReplayBuffer(DictReplayBuffer):
         """Env ``e``'s episode is complete: record its length on every step, for hindsight."""
         start = self._current_ep_start[e]
         length = (self.pos - start) % self.buffer_size or self.buffer_size
-        self.ep_length[np.arange(start, start + length) % self.buffer_size, e] = length
+        rows = np.arange(start, start + length) % self.buffer_size
+        self.ep_length[rows, e] = length
+        if self.ahead:
+            self.steps_left[rows, e] = np.arange(length, 0, -1)
         self._mark_reached(start, length, e)
         self._current_ep_start[e] = self.pos
 
@@ -399,9 +418,23 @@ class IntrinsicReplayBuffer(DictReplayBuffer):
             samples = self._with_goal_seen(samples, hidden)
         reward = env_reward + self.planner_terms(pos, e)
         if h is not None and h.params.beta != 0.0:
-            reward = reward + h.params.beta * h.intrinsic_reward(self.snippets[pos, e], codes)
+            reward = reward + h.params.beta * h.intrinsic_reward(self.snippets_at(pos, e), codes)
         rewards = torch.as_tensor(reward, dtype=torch.float32, device=self.device).view(-1, 1)
         return samples._replace(rewards=rewards)
+
+    def snippets_at(self, pos: np.ndarray, e: np.ndarray) -> np.ndarray:
+        """(B, L, D) snippets of transitions (pos, e). Ahead: a transition's own token and
+        the next L - 1 of its episode, padded after the end; an episode still running pads
+        after its newest stored step. A stored row outlives the rows after it (the buffer
+        overwrites in order), so a finished episode's windows stay whole."""
+        if not self.ahead:
+            return self.snippets[pos, e]
+        left = self.steps_left[pos, e]
+        known = np.where(left > 0, left, (self.pos - pos) % self.buffer_size)
+        ahead = np.arange(self.window)
+        snippets = self.tokens[(pos[:, None] + ahead) % self.buffer_size, e[:, None]]
+        snippets[ahead >= known[:, None]] = 0.0
+        return snippets
 
     def _hindsight(self, rows: np.ndarray, pos: np.ndarray, e: np.ndarray, hidden: np.ndarray):
         """For transitions (pos, e) (``rows`` of the batch): the rows that relabel, with their
@@ -474,7 +507,7 @@ class IntrinsicReplayBuffer(DictReplayBuffer):
         back = rng.integers(min(n, filled), size=batch)
         pos = (self.pos - 1 - back) % self.buffer_size
         e = rng.integers(self.n_envs, size=batch)
-        return self.snippets[pos, e], self.codes[pos, e]
+        return self.snippets_at(pos, e), self.codes[pos, e]
 
 
 class HierarchyCallback(BaseCallback):

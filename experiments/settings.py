@@ -11,7 +11,7 @@ import dataclasses
 from dataclasses import dataclass
 from typing import Literal
 
-from agents.params import NeuralParams, TabularParams, param, redefault
+from agents.params import CoreParams, NeuralParams, TabularParams, param, redefault
 from envs.maze import DEFAULT_MAZE, MazeSpec, load_maze
 from experiments.config import ConfigError, check_memory
 from experiments.worlds import WorldSettings
@@ -23,6 +23,15 @@ Reward = Literal["sparse", "dense"]
 Device = Literal["auto", "cpu", "cuda"]
 GridMethod = Literal["ihrl", "ihrl_uvfa", "mlsh_warmup", "scratch", "scratch_zero"]
 GRID_METHODS: tuple[str, ...] = GridMethod.__args__
+
+
+def check_snippet_alignment(params: CoreParams) -> None:
+    """Reading ahead needs the code to hold to the episode's end."""
+    if params.snippet_ahead and params.code_mode != "fixed":
+        raise ConfigError(
+            "snippet_ahead reads where a code goes next, which a re-selection may change: "
+            "use code_mode fixed, or turn snippet_ahead off (--no-snippet-ahead)"
+        )
 
 
 @dataclass
@@ -114,11 +123,7 @@ class GridConfig(TabularParams):
     )
 
     def validate(self) -> None:
-        if self.snippet_ahead and self.code_mode != "fixed":
-            raise ConfigError(
-                "snippet_ahead reads where a code goes next, which a re-selection may change: "
-                "use code_mode fixed, or turn snippet_ahead off (--no-snippet-ahead)"
-            )
+        check_snippet_alignment(self)
 
     def resolve_maze(self) -> MazeSpec:
         spec = load_maze(self.maze)
@@ -271,6 +276,7 @@ class NeuralConfig(NeuralParams):
     )
 
     def validate(self) -> None:
+        check_snippet_alignment(self)
         if self.steps % self.eval_every:
             raise ConfigError(
                 f"steps ({self.steps}) must be a multiple of eval_every ({self.eval_every})"

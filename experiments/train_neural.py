@@ -170,6 +170,7 @@ class NeuralTraining:
             intrinsic = {
                 "snippet_shape": (c.window, self.hierarchy.token_size),
                 "goal_dim": goal_dim,
+                "ahead": c.snippet_ahead,
             }
         self.model = ALGOS[self.algo](
             "MultiInputPolicy", self.vec_env, **sb3_kwargs(c, self.algo, intrinsic, stats)

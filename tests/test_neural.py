@@ -67,9 +67,10 @@ def fill_buffer(
         64,
         vec.observation_space,
         vec.action_space,
-        snippet_shape=(1, h.token_size),
+        snippet_shape=(h.params.window, h.token_size),
         goal_dim=2,
         relabel_ratio=relabel_ratio,
+        ahead=h.params.snippet_ahead,
     )
     buffer.hierarchy = h
     buffer.use_world(env.env)
@@ -363,6 +364,30 @@ def test_goal_dropout_hides_the_goal_from_the_worker_and_names_it_by_a_training_
         assert rewards[i] == pytest.approx(expected + buffer.planner_terms(row, 0))
         drawn.add(int(goal))
     assert drawn == {0, 1, 2}
+
+
+def test_ahead_snippets_are_each_steps_own_and_next_tokens_padded_after_the_end():
+    """The buffer's sampled windows, the episode's (MI, master bonus) and the tokens the
+    wrapper handed over agree: step t reads steps t .. t + L - 1 of its episode; a running
+    episode pads after its newest stored step."""
+    window, length = 3, 5
+    world, h = arena_hierarchy(codes=4, window=window, snippet_ahead=True)
+    world.max_episode_steps = length
+    env = CodeConditionedEnv(world, h)
+    buffer = fill_buffer(h, env, 3 * length + 2)  # three whole episodes, then two steps
+    episodes = env.take_episodes()
+    assert [ep.length for ep in episodes] == [length] * 3
+    tokens = buffer.tokens[: 3 * length + 2, 0]
+    assert (tokens[:, -1] == 1.0).all()  # every stored token is a step's, flag set
+    for t in range(3 * length + 2):
+        end = min((t // length + 1) * length, 3 * length + 2)  # its episode's (stored) end
+        expected = np.zeros((window, h.token_size), dtype=np.float32)
+        steps = tokens[t : min(t + window, end)]
+        expected[: len(steps)] = steps
+        (got,) = buffer.snippets_at(np.array([t]), np.array([0]))
+        np.testing.assert_array_equal(got, expected)
+        if t < 3 * length:
+            np.testing.assert_array_equal(episodes[t // length].snippets[t % length], expected)
 
 
 def test_hindsight_skips_the_running_episode():
