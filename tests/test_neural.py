@@ -60,11 +60,11 @@ def test_reselect_mode_charges_the_planner_term_exactly_on_switches():
 
 
 def fill_buffer(
-    h: Hierarchy, env: CodeConditionedEnv, n: int, relabel_ratio: float = 0.0
+    h: Hierarchy, env: CodeConditionedEnv, n: int, relabel_ratio: float = 0.0, capacity: int = 64
 ) -> IntrinsicReplayBuffer:
     vec = DummyVecEnv([lambda: env])
     buffer = IntrinsicReplayBuffer(
-        64,
+        capacity,
         vec.observation_space,
         vec.action_space,
         snippet_shape=(h.params.window, h.token_size),
@@ -388,6 +388,27 @@ def test_ahead_snippets_are_each_steps_own_and_next_tokens_padded_after_the_end(
         np.testing.assert_array_equal(got, expected)
         if t < 3 * length:
             np.testing.assert_array_equal(episodes[t // length].snippets[t % length], expected)
+
+
+def test_ahead_snippets_survive_the_buffer_overwriting_their_episodes_start():
+    """8 rows, 17 steps of 5-step episodes: row r holds the newest step g with g % 8 == r.
+    Step 9 ends an episode whose start was overwritten; 10-14 are a whole one; 15 and 16
+    run. Each row's window is its step's, as the episode (or the steps so far) has it."""
+    window, length, steps = 3, 5, 17
+    world, h = arena_hierarchy(codes=4, window=window, snippet_ahead=True)
+    world.max_episode_steps = length
+    env = CodeConditionedEnv(world, h)
+    buffer = fill_buffer(h, env, steps, capacity=8)
+    episodes = env.take_episodes()
+    running = buffer.tokens[[15 % 8, 16 % 8], 0]
+    for g in range(steps - 8, steps):
+        (got,) = buffer.snippets_at(np.array([g % 8]), np.array([0]))
+        if g < 3 * length:
+            np.testing.assert_array_equal(got, episodes[g // length].snippets[g % length])
+        else:
+            expected = np.zeros_like(got)
+            expected[: steps - g] = running[g - 15 :]
+            np.testing.assert_array_equal(got, expected)
 
 
 def test_hindsight_skips_the_running_episode():
