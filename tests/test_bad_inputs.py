@@ -101,6 +101,7 @@ ROWS = [
     (GRID, ["--config", "{d}/float.toml"], 2, "codes"),
     (GRID, ["--config", "{d}/bool.toml"], 2, "record_training"),
     (GRID, ["--snippet-ahead", "--code-mode", "reselect"], 2, "use code_mode fixed"),
+    (ARENA, ["--snippet-ahead", "--code-mode", "reselect"], 2, "use code_mode fixed"),
     # --- outputs
     (GRID, ["--out", "{d}/own-folder"], 2, "not empty"),
     (GRID, ["--out", "{d}/own-folder", "--overwrite"], 2, "no ihrl run"),
