@@ -161,7 +161,7 @@ class CodeConditionedEnv(gym.Wrapper):
         ``snippet_ahead`` step t's is its own and the next L - 1 steps' tokens, padded after
         the end: known only once the episode has ended, when it is asked for."""
         window = self.hierarchy.params.window
-        if not 0 <= start <= stop <= len(self._tokens) - window + 1:  # strides do not check
+        if not 0 <= start <= stop <= self._t:  # strides do not check
             raise IndexError(f"snippets {start}..{stop} outside the episode's {self._t} steps")
         rows = self._tokens[start:]
         if self.hierarchy.params.snippet_ahead:
