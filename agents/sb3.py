@@ -163,10 +163,11 @@ class CodeConditionedEnv(gym.Wrapper):
         window = self.hierarchy.params.window
         if not 0 <= start <= stop <= self._t:  # strides do not check
             raise IndexError(f"snippets {start}..{stop} outside the episode's {self._t} steps")
-        rows = self._tokens[start:]
         if self.hierarchy.params.snippet_ahead:
             steps = self._tokens[window - 1 + start : window - 1 + self._t]
             rows = np.concatenate([steps, np.zeros((window - 1, steps.shape[1]), steps.dtype)])
+        else:
+            rows = self._tokens[start:]
         shape = (stop - start, window, rows.shape[1])
         strides = (rows.strides[0], *rows.strides)
         return np.lib.stride_tricks.as_strided(rows, shape, strides, writeable=False).copy()
