@@ -113,11 +113,18 @@ def fit_training_uvfa(training: GridTraining, unseen: np.ndarray):
 
 # --------------------------------------------------------------------- methods
 def method_agent(
-    method, training, unseen, predicted, master_init: float = 0.0, worker_lr: float = 0.0
+    method,
+    training,
+    unseen,
+    predicted,
+    master_init: float = 0.0,
+    worker_lr: float = 0.0,
+    fresh_code: bool = False,
 ) -> tuple[TabularHierarchy, TabularParams]:
     """The starting point of ``method``: one independent learner copy per unseen goal. The
     hierarchy's master starts every code of an unseen goal's first choice at ``master_init``;
-    every method's worker learns at step size ``worker_lr`` (0: the training's; see
+    every method's worker learns at step size ``worker_lr`` (0: the training's); with
+    ``fresh_code`` the adapting hierarchy gets one more code (:func:`add_fresh_code`; see
     :class:`GeneralizeConfig`)."""
     n_copies, spec, config = len(unseen), training.spec, training.config
     params = TabularParams(
@@ -138,7 +145,33 @@ def method_agent(
     if method == "ihrl_uvfa":
         seed_uvfa_code(agent, unseen, predicted, config.gamma, spec.free_cells)
         params.codes += 1
+    if fresh_code and method != "mlsh_warmup":  # (its workers do not learn)
+        add_fresh_code(agent, config.worker_init, master_init)
+        params.codes += 1
     return agent, params
+
+
+def append_worker_code(agent: TabularHierarchy, values: np.ndarray) -> None:
+    """A new last code for every copy's worker, with ``values`` (copies, S, A), never visited."""
+    agent.worker_q = np.concatenate([agent.worker_q, values[:, :, None, :]], axis=2)
+    agent.worker_visits = np.pad(agent.worker_visits, ((0, 0), (0, 0), (0, 1), (0, 0)))
+
+
+def add_fresh_code(agent: TabularHierarchy, worker_init: float, master_init: float) -> None:
+    """A code no training shaped, the hierarchy's primitive option: its worker starts as
+    ``scratch`` does (every value at ``worker_init``, nothing experienced, so the count bonus
+    explores from the first step), and the master values choosing it as every other code for
+    an unseen goal (``master_init``), so the least-tried master tries it like the others.
+    Trained codes carry an episode along their old paths; a goal beside the start, off them,
+    is found sooner by a walk that explores from there."""
+    copies, states, _, actions = agent.worker_q.shape
+    append_worker_code(agent, np.full((copies, states, actions), worker_init))
+    old = agent.master_q  # (U, S, 1, K + 1, K); followed index K is "none"
+    k = old.shape[-1]
+    master = np.full((*old.shape[:3], k + 2, k + 1), master_init)
+    master[..., :k, :k] = old[..., :k, :]  # following one of the old codes
+    master[..., k + 1, :k] = old[..., k, :]  # following none
+    agent.master_q, agent.n_codes = master, k + 1
 
 
 def seed_uvfa_code(
@@ -156,8 +189,7 @@ def seed_uvfa_code(
     seeds = np.stack(
         [seeded_q(predicted[:, j], g, agent.seen_next, gamma, cells) for j, g in enumerate(unseen)]
     )
-    agent.worker_q = np.concatenate([agent.worker_q, seeds[:, :, None, :]], axis=2)
-    agent.worker_visits = np.pad(agent.worker_visits, ((0, 0), (0, 0), (0, 1), (0, 0)))
+    append_worker_code(agent, seeds)
     old = agent.master_q  # (U, S, 1, K + 1, K); held index K is "none"
     k = old.shape[-1]
     master = np.zeros((*old.shape[:3], k + 2, k + 1))  # the old codes: 0 for this goal
@@ -173,7 +205,13 @@ def adapt(
     spec, config = training.spec, training.config
     limit = config.time_limit(spec)
     agent, params = method_agent(
-        method, training, unseen, predicted, gen.adapt_master_init, gen.adapt_lr
+        method,
+        training,
+        unseen,
+        predicted,
+        gen.adapt_master_init,
+        gen.adapt_lr,
+        gen.adapt_fresh_code,
     )
     runner = adaptation_runner(training, agent, params, unseen, gen)
     start = spec.index(spec.starts[0])

@@ -374,6 +374,14 @@ class GeneralizeConfig:
         "others untried (a flat learner has one code); off: the default before, measured "
         "against it in the README on nine mazes",
     )
+    adapt_fresh_code: bool = param(
+        False,
+        "the adapting hierarchy (ihrl, ihrl_uvfa) gets one more code, untrained: its worker "
+        "starts as scratch's (optimistic, exploring from the first step) and the master "
+        "values it as the trained codes, so it is tried among them: a primitive option for "
+        "goals off every trained code's path (near the start); off: the default, measured "
+        "against it in docs/grid.md",
+    )
     methods: list[GridMethod] = param(list(GRID_METHODS), "methods to compare")
     zero_shot_draws: int = param(
         20, "greedy evaluations before adapting, over which zero-shot success is averaged", low=1

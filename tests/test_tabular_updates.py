@@ -625,3 +625,40 @@ def test_the_protocol_hands_its_two_rules_to_the_hierarchy(on):
     runner = protocol_runner("ihrl", 2, **rules)
     assert (runner.code_tries is not None) is on
     assert (runner._experienced is not None) is on
+
+
+def test_the_fresh_code_is_scratchs_learner_tried_among_the_trained_codes():
+    """``--adapt-fresh-code``: one more code, whose worker starts as ``scratch``'s (every value
+    at ``worker_init``, nothing experienced, so its episodes explore from the first step) and
+    whose master value is every trained code's for the unseen goal, so the least-tried master
+    tries each of the K + 1 codes once in the first K + 1 episodes (none reaches a goal 2 moves
+    cannot). The trained codes and the master's other values are untouched."""
+    from experiments.generalize_grid import (
+        adaptation_episode,
+        adaptation_runner,
+        method_agent,
+        unseen_goal_ids,
+    )
+    from experiments.settings import GeneralizeConfig, GridConfig
+    from experiments.train_grid import GridTraining
+
+    training = GridTraining(GridConfig(maze="open", codes=3, steps=10, max_episode_steps=2))
+    spec, k = training.spec, training.config.codes
+    unseen = unseen_goal_ids(spec)
+    unseen = unseen[np.argsort(spec.distances[spec.index(spec.starts[0]), unseen])[-2:]]
+    plain, _ = method_agent("ihrl", training, unseen, None)
+    agent, params = method_agent("ihrl", training, unseen, None, fresh_code=True)
+    assert params.codes == agent.n_codes == k + 1
+    np.testing.assert_array_equal(agent.worker_q[:, :, :k], plain.worker_q)
+    assert (agent.worker_q[:, :, k] == training.config.worker_init).all()
+    assert not agent.worker_visits[:, :, k].any()
+    np.testing.assert_array_equal(agent.master_q[..., :k, :k], plain.master_q[..., :k, :])
+    np.testing.assert_array_equal(agent.master_q[..., k + 1, :k], plain.master_q[..., k, :])
+    assert (agent.master_q[..., k] == 0.0).all()  # adapt_master_init's default
+    gen = GeneralizeConfig()
+    runner = adaptation_runner(training, agent, params, unseen, gen)
+    for _ in range(k + 1):
+        adaptation_episode(runner, gen)
+    np.testing.assert_array_equal(runner.code_tries, np.ones((2, k + 1)))
+    _, mlsh = method_agent("mlsh_warmup", training, unseen, None, fresh_code=True)
+    assert mlsh.codes == k  # its workers do not learn while adapting: no fresh code
