@@ -3,7 +3,7 @@ might bring them: none was looked at before its study ran, and nothing was tuned
 
     python docs/results/fresh_mazes.py OUT_DIR
 
-Writes seven maze files: five 25x25 perfect mazes (randomised Prim: many short dead ends,
+Writes nine maze files: five 25x25 perfect mazes (randomised Prim: many short dead ends,
 unlike the depth-first maze's long corridors), a 23x23 Prim maze with walls knocked out
 (loops), an 11x33 one with fewer, a 15x27 maze of 2 x 4 rooms and a 25x25 one of 4 x 4 rooms,
 each room joined to its right and lower neighbours by one door at a random place. The start
@@ -15,10 +15,11 @@ out every time.
 from __future__ import annotations
 
 import sys
-from collections import deque
 from pathlib import Path
 
 import numpy as np
+
+from envs.maze import MazeSpec
 
 STEPS = ((0, 1), (1, 0), (0, -1), (-1, 0))
 
@@ -74,15 +75,9 @@ def place(grid: np.ndarray, goals: int, seed: int) -> np.ndarray:
     rng = np.random.default_rng(seed + 100)
     free = [tuple(int(v) for v in cell) for cell in np.argwhere(grid == ".")]
     start = free[rng.integers(len(free))]
-    distance, queue = {start: 0}, deque([start])
-    while queue:
-        r, c = queue.popleft()
-        for dr, dc in STEPS:
-            cell = (r + dr, c + dc)
-            if grid[cell] == "." and cell not in distance:
-                distance[cell] = distance[(r, c)] + 1
-                queue.append(cell)
-    far = [cell for cell in free if distance.get(cell, 0) >= 3]
+    spec = MazeSpec(grid == "#", (start,))
+    from_start = spec.distances[spec.index(start)]  # -1 where unreachable
+    far = [cell for cell in free if from_start[spec.index(cell)] >= 3]
     grid = grid.copy()
     grid[start] = "S"
     for i in rng.choice(len(far), goals, replace=False):
