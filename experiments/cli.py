@@ -11,7 +11,7 @@ from envs.maze import MazeError, builtin_names, load_maze
 from experiments.commands import add_commands, command_parser
 from experiments.config import ConfigError
 from experiments.engine import TrialsFailed
-from experiments.rundir import NonFiniteError
+from experiments.rundir import Interrupted, NonFiniteError
 
 USAGE_ERRORS = (MazeError, ConfigError)
 
@@ -96,7 +96,8 @@ def build_parser() -> argparse.ArgumentParser:
 
 def main(argv: list[str] | None = None) -> int:
     """Exit codes: 0 done, 2 bad input (nothing written), 3 training diverged (NaN / inf; the
-    last good checkpoint kept), 1 the environment failed (a full disk, a killed worker) or an
+    last good checkpoint kept), 130 interrupted (Ctrl+C; the last checkpoint kept, the line
+    says how to resume), 1 the environment failed (a full disk, a killed worker) or an
     internal error; each is one line on stderr (``--debug`` shows the traceback instead)."""
     parser = build_parser()
     try:
@@ -112,6 +113,8 @@ def main(argv: list[str] | None = None) -> int:
         return fail(f"{exc}", 3)
     except TrialsFailed as exc:
         return fail(f"{exc}", 1)
+    except Interrupted as exc:
+        return fail(f"{exc}", 130)
     except BrokenPipeError:  # the reader left (``ihrl mazes | head``): what it read stands
         os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())  # no flush error
         return 1

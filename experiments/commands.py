@@ -8,7 +8,13 @@ from pathlib import Path
 
 from experiments.artifacts import write_artifacts
 from experiments.config import ConfigError, add_config_args, build_config, config_path
-from experiments.rundir import check_fresh_out, format_summary, prepare_out_dir, read_config
+from experiments.rundir import (
+    Interrupted,
+    check_fresh_out,
+    format_summary,
+    prepare_out_dir,
+    read_config,
+)
 from experiments.settings import (
     AdaptConfig,
     GeneralizeConfig,
@@ -54,7 +60,7 @@ def cmd_train(args: argparse.Namespace) -> None:
         summary = trainer.run(training, run_dir, progress=not args.no_progress)
         write_artifacts(training, summary, run_dir)
     except KeyboardInterrupt:
-        raise SystemExit(
+        raise Interrupted(
             f"interrupted; resume with: ihrl train {args.target} --resume {run_dir}"
         ) from None
     print(format_summary(summary, run_dir))

@@ -17,7 +17,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from experiments.config import ConfigError
-from experiments.rundir import write_json
+from experiments.rundir import Interrupted, write_json
 
 
 class TrialsFailed(RuntimeError):
@@ -36,12 +36,26 @@ class Engine:
     resume: bool = False
 
 
+RESUME_HINT = "continue the study with --resume and the same --out"
+
+
 def run_trials(
     study: str, jobs: list[dict], trial: Callable[[dict], dict], out: Path, engine: Engine
 ) -> list[dict]:
-    """Every job's row, in job order."""
-    if engine.name == "serial":
-        return [trial(job) for job in jobs]
+    """Every job's row, in job order. Interrupted (Ctrl+C), it raises :class:`Interrupted`:
+    the finished trials' run directories are complete, the others keep their last
+    checkpoint, and ``--resume`` runs only what did not finish."""
+    try:
+        if engine.name == "serial":
+            return [trial(job) for job in jobs]
+        return _ray_trials(study, jobs, trial, out, engine)
+    except KeyboardInterrupt:  # serial, or Tune's second Ctrl+C (it stops without saving)
+        raise Interrupted(f"interrupted before every trial finished; {RESUME_HINT}") from None
+
+
+def _ray_trials(
+    study: str, jobs: list[dict], trial: Callable[[dict], dict], out: Path, engine: Engine
+) -> list[dict]:
     with ray_session(engine) as tune:
         storage = str((Path(out) / "ray").resolve())
         trainable = tune.with_resources(_reporting(trial), resources(engine))
@@ -68,7 +82,12 @@ def run_trials(
                 f"{len(failed)} trial(s) failed after {engine.max_failures} retries (the others "
                 f"finished; continue with --resume): {first}"
             )
-        rows = {_key(r.config["job"]): r.metrics["row"] for r in results}
+        rows = {_key(r.config["job"]): r.metrics["row"] for r in results if "row" in r.metrics}
+    if len(rows) < len(jobs):  # Tune caught a Ctrl+C, saved its state and stopped the trials
+        raise Interrupted(
+            f"interrupted with {len(jobs) - len(rows)} of {len(jobs)} trials unfinished; "
+            f"{RESUME_HINT}"
+        )
     return [rows[_key(job)] for job in jobs]
 
 

@@ -31,6 +31,11 @@ class NonFiniteError(RuntimeError):
     """Training produced NaN or infinity; the run stops with the last good checkpoint kept."""
 
 
+class Interrupted(RuntimeError):
+    """Stopped by the user (Ctrl+C) with the last checkpoint kept; the message says how to
+    continue."""
+
+
 def user_mode() -> int:
     """The permission bits a new file gets under the user's umask."""
     mask = os.umask(0)

@@ -63,3 +63,19 @@ def test_malformed_maze_files_exit_2_from_the_cli(tmp_path, refused, text, words
     maze.write_text(text)
     out = tmp_path / "run"
     refused(["train", "grid", "--maze", str(maze), "--out", str(out), "--no-progress"], words, out)
+
+
+def test_interrupted_training_exits_130_with_the_command_that_resumes(
+    tmp_path, monkeypatch, capsys
+):
+    """Ctrl+C during `ihrl train`: one line naming `--resume DIR`, exit 130 (the README's
+    table), not a traceback or a bare exit 1."""
+    from experiments import train_grid
+
+    def interrupted(*args, **kwargs):
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(train_grid, "run", interrupted)
+    out = tmp_path / "run"
+    assert main(["train", "grid", "--config", "open_4goals", "--out", str(out)]) == 130
+    assert f"ihrl train grid --resume {out}" in capsys.readouterr().err
