@@ -45,11 +45,19 @@ def run_trials(
     """Every job's row, in job order. Interrupted (Ctrl+C), it raises :class:`Interrupted`:
     the finished trials' run directories are complete, the others keep their last
     checkpoint, and ``--resume`` runs only what did not finish."""
-    try:
+    with resumable_on_interrupt():
         if engine.name == "serial":
             return [trial(job) for job in jobs]
         return _ray_trials(study, jobs, trial, out, engine)
-    except KeyboardInterrupt:  # serial, or Tune's second Ctrl+C (it stops without saving)
+
+
+@contextmanager
+def resumable_on_interrupt():
+    """Ctrl+C as :class:`Interrupted`, whose line says how to continue (Tune's own handler is
+    off, see :func:`ray_session`)."""
+    try:
+        yield
+    except KeyboardInterrupt:
         raise Interrupted(f"interrupted before every trial finished; {RESUME_HINT}") from None
 
 
@@ -57,23 +65,15 @@ def _ray_trials(
     study: str, jobs: list[dict], trial: Callable[[dict], dict], out: Path, engine: Engine
 ) -> list[dict]:
     with ray_session(engine) as tune:
-        storage = str((Path(out) / "ray").resolve())
-        trainable = tune.with_resources(_reporting(trial), resources(engine))
-        path = os.path.join(storage, study)
-        if engine.resume and tune.Tuner.can_restore(path):
-            tuner = tune.Tuner.restore(path, trainable, resume_errored=True)
-        else:
-            tuner = tune.Tuner(
-                trainable,
-                param_space={"job": tune.grid_search(jobs)},
-                tune_config=tune.TuneConfig(reuse_actors=True),  # torch imports once per worker
-                run_config=tune.RunConfig(
-                    name=study,
-                    storage_path=storage,
-                    failure_config=tune.FailureConfig(max_failures=engine.max_failures),
-                    verbose=0,
-                ),
-            )
+        tuner = new_or_restored_tuner(
+            tune,
+            study,
+            trial,
+            out,
+            engine,
+            param_space={"job": tune.grid_search(jobs)},
+            tune_config=tune.TuneConfig(reuse_actors=True),  # torch imports once per worker
+        )
         results = tuner.fit()
         failed = [r for r in results if r.error is not None]
         if failed:
@@ -82,13 +82,26 @@ def _ray_trials(
                 f"{len(failed)} trial(s) failed after {engine.max_failures} retries (the others "
                 f"finished; continue with --resume): {first}"
             )
-        rows = {_key(r.config["job"]): r.metrics["row"] for r in results if "row" in r.metrics}
-    if len(rows) < len(jobs):  # Tune caught a Ctrl+C, saved its state and stopped the trials
-        raise Interrupted(
-            f"interrupted with {len(jobs) - len(rows)} of {len(jobs)} trials unfinished; "
-            f"{RESUME_HINT}"
-        )
+        rows = {_key(r.config["job"]): r.metrics["row"] for r in results}
     return [rows[_key(job)] for job in jobs]
+
+
+def new_or_restored_tuner(tune, study: str, trial: Callable, out: Path, engine: Engine, **fresh):
+    """The study's Tune experiment under ``OUT/ray/STUDY``: restored where ``--resume`` finds
+    it (its trials, and a search's sampler, as they were saved), else a new one with
+    ``fresh``'s ``param_space`` and ``tune_config``."""
+    storage = str((Path(out) / "ray").resolve())
+    trainable = tune.with_resources(_reporting(trial), resources(engine))
+    path = os.path.join(storage, study)
+    if engine.resume and tune.Tuner.can_restore(path):
+        return tune.Tuner.restore(path, trainable, resume_errored=True)
+    run_config = tune.RunConfig(
+        name=study,
+        storage_path=storage,
+        failure_config=tune.FailureConfig(max_failures=engine.max_failures),
+        verbose=0,
+    )
+    return tune.Tuner(trainable, run_config=run_config, **fresh)
 
 
 @contextmanager
@@ -103,6 +116,11 @@ def ray_session(engine: Engine):
     # path (`ihrl sweep my.toml`, `maze = "mazes/x.txt"`) names nothing: trials started here
     # keep this process's working directory, as serial ones do (every output path is absolute)
     os.environ.setdefault("RAY_CHDIR_TO_TRIAL_DIR", "0")
+    # Ctrl+C stays Python's KeyboardInterrupt: Tune's handler would stop the trials and return
+    # them as finished, without rows (a search: with the best of what had finished). The
+    # trials' run directories keep their checkpoints and Tune's state is saved as it goes, so
+    # --resume continues either way
+    os.environ.setdefault("TUNE_DISABLE_SIGINT_HANDLER", "1")
     try:
         import ray
         from ray import tune
@@ -241,14 +259,18 @@ def search(
     by ASHA on evaluation success; returns the best overrides and every finished row."""
     from ray.tune.schedulers import ASHAScheduler
 
-    with ray_session(engine) as tune:
+    with resumable_on_interrupt(), ray_session(engine) as tune:
         search_alg = None
         if algorithm == "optuna":
             from ray.tune.search.optuna import OptunaSearch
 
             search_alg = OptunaSearch(seed=0)
-        tuner = tune.Tuner(
-            tune.with_resources(_reporting(trial), resources(engine)),
+        tuner = new_or_restored_tuner(
+            tune,
+            study,
+            trial,
+            out,
+            engine,
             param_space={"job": job, "overrides": space},
             tune_config=tune.TuneConfig(
                 metric="win_rate",
@@ -256,12 +278,6 @@ def search(
                 num_samples=samples,
                 search_alg=search_alg,
                 scheduler=ASHAScheduler(time_attr="training_iteration", grace_period=2),
-            ),
-            run_config=tune.RunConfig(
-                name=study,
-                storage_path=str((Path(out) / "ray").resolve()),
-                failure_config=tune.FailureConfig(max_failures=engine.max_failures),
-                verbose=0,
             ),
         )
         results = tuner.fit()

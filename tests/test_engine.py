@@ -118,29 +118,34 @@ def test_a_resumed_study_runs_only_the_unfinished_trials(tmp_path):
     assert json.loads((out / "open_4goals" / "seed1" / "metrics.json").read_text())
 
 
-def interrupt_once_checkpointed(run_dir: Path, sent: list) -> None:
-    """Ctrl+C to this process once ``run_dir``'s first checkpoint is written."""
+def interrupt_once_checkpointed(out: Path, sent: list) -> None:
+    """Ctrl+C to this process once a run under ``out`` has written its first checkpoint."""
     deadline = time.monotonic() + 120
-    while time.monotonic() < deadline and not (run_dir / "checkpoint" / "state.json").is_file():
+    while time.monotonic() < deadline and not any(out.glob("corridor/*/checkpoint/state.json")):
         time.sleep(0.05)
     os.kill(os.getpid(), signal.SIGINT)
     sent.append(True)
 
 
-@pytest.mark.parametrize("engine", ["ray", "serial"])
-def test_an_interrupted_study_says_how_to_resume_and_resumes(tmp_path, capsys, engine):
-    """Ctrl+C in a study: exit 130 and one line naming --resume (Tune used to return the
-    unfinished trials, and the study ended with an internal error ``KeyError: 'row'``); the
-    resumed study finishes every trial."""
+@pytest.mark.parametrize("study", ["ray", "serial", "search"])
+def test_an_interrupted_study_says_how_to_resume_and_resumes(tmp_path, capsys, study):
+    """Ctrl+C in a study: exit 130 and one line naming --resume (through Tune the study used
+    to end with an internal error ``KeyError: 'row'``, and a search with the best of what had
+    finished); the resumed study finishes every trial."""
     from experiments.cli import main
 
     config = tiny_grid_config(tmp_path)
     out, sent = tmp_path / "study", []
     config.write_text(config.read_text().replace("steps = 200", "steps = 1500"))
-    sweep = ["sweep", str(config), "--seeds", "2", "--adapt-steps", "0", "--engine", engine]
-    watcher = threading.Thread(
-        target=interrupt_once_checkpointed, args=(out / "corridor" / "seed0", sent)
-    )
+    space = tmp_path / "space.toml"
+    space.write_text("beta = {uniform = [0.01, 0.1]}\n")
+    seeds = ["--seeds", "2", "--adapt-steps", "0"]
+    sweep = ["sweep", str(config)] + {
+        "ray": seeds,
+        "serial": [*seeds, "--engine", "serial"],
+        "search": ["--search", "random", "--samples", "2", "--space", str(space)],
+    }[study]
+    watcher = threading.Thread(target=interrupt_once_checkpointed, args=(out, sent))
     # Python's own Ctrl+C, as a fresh `ihrl` process has it (an earlier Tune run in this
     # process leaves its handler behind)
     previous = signal.signal(signal.SIGINT, signal.default_int_handler)
@@ -154,7 +159,10 @@ def test_an_interrupted_study_says_how_to_resume_and_resumes(tmp_path, capsys, e
     assert "--resume and the same --out" in capsys.readouterr().err
     assert main([*sweep, "--out", str(out), "--resume"]) == 0
     rows = json.loads((out / "summary.json").read_text())["rows"]
-    assert [r["seed"] for r in rows] == [0, 1]
+    if study == "search":  # ASHA may stop a sample early: it has no final row
+        assert rows and (out / "best.toml").is_file()
+    else:
+        assert [r["seed"] for r in rows] == [0, 1]
 
 
 def test_a_search_writes_a_best_config_that_trains(tmp_path):
