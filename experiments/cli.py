@@ -115,6 +115,8 @@ def main(argv: list[str] | None = None) -> int:
         return fail(f"{exc}", 1)
     except Interrupted as exc:
         return fail(f"{exc}", 130)
+    except KeyboardInterrupt:  # a command without a run to resume (generalize, record, bench)
+        return fail("interrupted", 130)
     except BrokenPipeError:  # the reader left (``ihrl mazes | head``): what it read stands
         os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())  # no flush error
         return 1

@@ -79,3 +79,14 @@ def test_interrupted_training_exits_130_with_the_command_that_resumes(
     out = tmp_path / "run"
     assert main(["train", "grid", "--config", "open_4goals", "--out", str(out)]) == 130
     assert f"ihrl train grid --resume {out}" in capsys.readouterr().err
+
+
+def test_an_interrupted_command_without_a_run_to_resume_exits_130_in_one_line(monkeypatch, capsys):
+    from experiments import commands
+
+    def interrupted(args):
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(commands, "cmd_generalize_grid", interrupted)
+    assert main(["generalize", "grid"]) == 130
+    assert capsys.readouterr().err == "ihrl: error: interrupted\n"
