@@ -26,7 +26,8 @@ from experiments.train_neural import load_run
 OUT = Path("docs/results/u_maze_adapt_probe.json")
 
 
-def probe(run_dir: Path, goal_name: str, beta: float | None) -> list[dict]:
+def probe(run_dir: Path, goal_name: str, beta: float | None) -> tuple[float, list[dict]]:
+    """The posterior weight the adaptation ran with, and one row per evaluation."""
     training = load_run(run_dir)
     if beta is not None:
         h = training.hierarchy
@@ -54,16 +55,13 @@ def probe(run_dir: Path, goal_name: str, beta: float | None) -> list[dict]:
 
     generalize_neural.evaluation = spy
     generalize_neural.adapt(training, [goal], config)
-    return rows
+    return training.hierarchy.params.beta, rows
 
 
 def main(run_dir: str, goal: str) -> None:
     out = read_json(OUT) if OUT.exists() else {}
-    configured = load_run(Path(run_dir)).hierarchy.params.beta
-    out[f"{run_dir} {goal}"] = {
-        f"beta {configured}": probe(Path(run_dir), goal, None),
-        "beta 0": probe(Path(run_dir), goal, 0.0),
-    }
+    runs = [probe(Path(run_dir), goal, beta) for beta in (None, 0.0)]
+    out[f"{run_dir} {goal}"] = {f"beta {beta:g}": rows for beta, rows in runs}
     write_json(OUT, out)
 
 
