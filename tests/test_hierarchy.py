@@ -1,5 +1,6 @@
 import dataclasses
 import json
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -205,18 +206,23 @@ def test_a_config_based_on_another_says_only_what_it_changes(tmp_path):
 
 
 def shipped_configs() -> list:
+    """The shipped configs and the study variants whose summaries are committed under
+    docs/results/ (their commands must keep running as the code changes)."""
     from experiments.config import CONFIG_DIR
 
-    return sorted(CONFIG_DIR.glob("*.toml"))
+    results = Path(__file__).resolve().parents[1] / "docs" / "results"
+    return sorted(CONFIG_DIR.glob("*.toml")) + sorted(results.glob("*.toml"))
 
 
-@pytest.mark.parametrize("path", shipped_configs(), ids=lambda p: p.stem)
-def test_every_shipped_config_builds(path):
+@pytest.mark.parametrize("path", shipped_configs(), ids=lambda p: f"{p.parent.name}/{p.stem}")
+def test_every_shipped_config_builds(path, monkeypatch):
     """Each shipped config, merged with its base, passes every field's check and its class's
-    cross-field validation (a neural config names its world, a grid one does not)."""
+    cross-field validation (a neural config names its world, a grid one does not); a study
+    variant's maze path is relative to the repository root, where its command runs."""
     from experiments.config import build_config, load_toml
     from experiments.settings import NeuralConfig
 
+    monkeypatch.chdir(Path(__file__).resolve().parents[1])
     neural = "world" in load_toml(path)
     config = build_config(NeuralConfig if neural else GridConfig, path, None)
     assert config.codes >= 1
