@@ -9,6 +9,7 @@ from agents.rewards import RewardTerms, planner_reward, posterior_reward
 from experiments.cli import main
 from experiments.train_grid import GridConfig, GridTraining, resume, run, start
 
+ROOT = Path(__file__).resolve().parents[1]
 CORRIDOR = "#########\n#G..S..G#\n#########"
 
 
@@ -210,8 +211,7 @@ def shipped_configs() -> list:
     docs/results/ (their commands must keep running as the code changes)."""
     from experiments.config import CONFIG_DIR
 
-    results = Path(__file__).resolve().parents[1] / "docs" / "results"
-    return sorted(CONFIG_DIR.glob("*.toml")) + sorted(results.glob("*.toml"))
+    return sorted(CONFIG_DIR.glob("*.toml")) + sorted((ROOT / "docs" / "results").glob("*.toml"))
 
 
 @pytest.mark.parametrize("path", shipped_configs(), ids=lambda p: f"{p.parent.name}/{p.stem}")
@@ -222,7 +222,7 @@ def test_every_shipped_config_builds(path, monkeypatch):
     from experiments.config import build_config, load_toml
     from experiments.settings import NeuralConfig
 
-    monkeypatch.chdir(Path(__file__).resolve().parents[1])
+    monkeypatch.chdir(ROOT)
     neural = "world" in load_toml(path)
     config = build_config(NeuralConfig if neural else GridConfig, path, None)
     assert config.codes >= 1

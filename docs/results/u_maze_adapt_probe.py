@@ -46,11 +46,10 @@ def probe(
     config, rows = AdaptConfig(adapt_master_eps=master_eps), []
     train_goals = list(world.train_goals)
 
-    def spy(run, goals=None):  # each of adapt's evaluations, every eval_every steps
-        goals = [goal]
-        eps = evaluation(run, goals)
+    def spy(run, _adapted_goals=None):  # each of adapt's evaluations: the held-out goal's
+        eps = evaluation(run, [goal])
         forced = [
-            float(np.mean([e.success for e in greedy(run, goals, code=c, seeds=eval_seeds(run))]))
+            float(np.mean([e.success for e in greedy(run, [goal], code=c, seeds=eval_seeds(run))]))
             for c in range(run.config.codes)
         ]
         picked = Counter(int(c) for e in eps for c in set(e.codes))
