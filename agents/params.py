@@ -169,6 +169,15 @@ class NeuralParams(CoreParams):
         "relabel sampled worker transitions with the code the master assigns to a goal "
         "reached later in the episode, env reward recomputed (HER's future strategy)",
     )
+    hindsight_keeps_code: float = param(
+        0.0,
+        "a goal-seeing worker: the share of relabelled transitions that keep the code the "
+        "episode acted with and relabel the goal alone (HER inside each code: a code that "
+        "rarely reaches its own goal still learns to reach where it went), the others take the "
+        "master's code for the new goal; 0: every relabel takes the master's code",
+        low=0.0,
+        high=1.0,
+    )
     code_hindsight: CodeHindsight = param(
         "reached",
         "a code-only worker's hindsight goal: reached, a training goal the episode reached "

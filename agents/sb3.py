@@ -280,7 +280,8 @@ class IntrinsicReplayBuffer(DictReplayBuffer):
     ``future`` strategy with k = ratio / (1 - ratio)): a sampled transition of a finished
     episode takes a goal the episode reached at or after it (a code-only worker: a training
     goal reached later, or with ``code_hindsight = "any"`` any training goal), the code the
-    master assigns to that goal from the episode's start, and the env reward recomputed for
+    master assigns to that goal from the episode's start (or, at the share
+    ``hindsight_keeps_code``, the code it acted with), and the env reward recomputed for
     that goal; the posterior term is then computed for the new code. A relabelled transition
     that reaches its goal is terminal (see :class:`TerminalHerReplayBuffer`); others keep the
     stored done.
@@ -459,6 +460,10 @@ class IntrinsicReplayBuffer(DictReplayBuffer):
             rows, pos, e, target, first_obs = (v[keep] for v in (rows, pos, e, target, first_obs))
             goals = self.targets[target]
         codes = h.codes_for(h.start_inputs(first_obs, goals))  # the master's, from the start
+        if h.params.worker_goal and h.params.hindsight_keeps_code:
+            own = np.random.uniform(size=len(pos)) < h.params.hindsight_keeps_code
+            own &= ~hidden  # with the goal hidden the code alone must name it
+            codes = np.where(own, self.codes[pos, e], codes)
         achieved = self.next_achieved[pos, e]
         reward = np.asarray(self.compute_reward(achieved, goals, None), dtype=np.float64)
         if self.action_penalty:

@@ -286,6 +286,11 @@ class NeuralConfig(NeuralParams):
                 "goal_dropout hides the goal of a goal-seeing worker in its standardised "
                 "inputs: set worker_goal and standardize_inputs too, or goal_dropout 0"
             )
+        if self.hindsight_keeps_code and not (self.worker_goal and self.worker_hindsight):
+            raise ConfigError(
+                "hindsight_keeps_code relabels the goal of a goal-seeing worker's hindsight: "
+                "set worker_goal and worker_hindsight too, or hindsight_keeps_code 0"
+            )
 
     def world_settings(self) -> WorldSettings:
         physics = {"mass": self.mass_scale, "damping": self.damping_scale, "gear": self.gear_scale}

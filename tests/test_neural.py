@@ -232,6 +232,38 @@ def test_hindsight_with_a_goal_seeing_worker_relabels_with_any_point_reached_lat
     np.testing.assert_array_equal(samples.dones.view(-1).numpy(), rewards == 1.0)
 
 
+@pytest.mark.parametrize("share", [1.0, 0.5])
+def test_hindsight_that_keeps_the_code_relabels_the_goal_alone(share):
+    """``hindsight_keeps_code``: at that share a relabelled transition keeps the code its
+    episode acted with (HER inside the code), goal and reward relabelled as ever; the others
+    take the master's code for the new goal."""
+    world, h = arena_hierarchy(
+        codes=4, beta=0.0, master_assign="greedy", worker_goal=True, hindsight_keeps_code=share
+    )
+    world.max_episode_steps = 10
+    buffer = fill_buffer(h, CodeConditionedEnv(world, h), 40, relabel_ratio=1.0)
+    rows, samples = sample_with_rows(buffer, 256, seed=0)
+    codes = samples.observations["code"].view(-1).numpy().astype(np.int64)
+    goals = samples.observations["desired_goal"].numpy().astype(np.float64)
+    first = buffer.observations["observation"][rows - rows % 10, 0]
+    master = h.codes_for(h.start_inputs(first, goals))
+    own = buffer.codes[rows, 0]
+    kept = (codes == own) & (codes != master)
+    assert np.all((codes == own) | (codes == master))
+    assert (master != own).sum() > 50  # the two rules disagree often enough to tell apart
+    if share == 1.0:
+        np.testing.assert_array_equal(codes, own)
+    else:
+        assert 0.3 < kept.sum() / (master != own).sum() < 0.7
+        assert ((codes == master) & (codes != own)).any()
+    moved = np.any(~np.isclose(goals, buffer.observations["desired_goal"][rows, 0]), axis=1)
+    assert moved.any(), "the goal is still relabelled"
+    rewards = samples.rewards.view(-1).numpy()
+    for i, row in enumerate(rows):
+        expected = float(world.compute_reward(buffer.next_achieved[row, 0], goals[i], None))
+        assert rewards[i] == pytest.approx(expected + buffer.planner_terms(row, 0), abs=1e-6)
+
+
 def test_hindsight_charges_the_action_penalty_of_the_stored_action():
     """A relabelled reward is the new goal's reward minus the penalty of the action taken,
     the same charge the step paid (the penalty does not depend on the goal)."""

@@ -304,6 +304,16 @@ def test_goal_dropout_needs_a_goal_seeing_standardised_worker(overrides):
         tiny_config(**overrides)
 
 
+@pytest.mark.parametrize(
+    "overrides",
+    [{"worker_goal": False}, {"worker_goal": True, "worker_hindsight": False}],
+    ids=["code-only", "no-hindsight"],
+)
+def test_hindsight_keeps_code_needs_a_goal_seeing_worker_with_hindsight(overrides):
+    with pytest.raises(ConfigError, match="hindsight_keeps_code"):
+        tiny_config(hindsight_keeps_code=0.5, **overrides)
+
+
 @pytest.mark.parametrize("method", ["ihrl", "flat_her"])
 def test_standardized_inputs_reach_every_network_and_only_with_the_flag(tmp_path, method):
     """With ``standardize_inputs`` the worker's extractor, the master and the posterior map
