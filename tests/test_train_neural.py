@@ -90,6 +90,13 @@ def rows_without_clock(run_dir) -> list[dict]:
         {"world": "point-maze", "train_goals": [[1, 3], [3, 1]]},
         {"world": "point-maze", "train_goals": [[1, 3], [3, 1]], "method": "flat_her"},
         {"world": "point-maze", "train_goals": [[1, 3], [3, 1]], "code_mode": "reselect"},
+        # the kept-code share of hindsight draws from the buffer's RNG too
+        {
+            "world": "point-maze",
+            "train_goals": [[1, 3], [3, 1]],
+            "worker_goal": True,
+            "hindsight_keeps_code": 0.5,
+        },
         # DQN: its epsilon-greedy actions come from the action space's RNG
         {"world": "grid", "maze": "u_maze", "train_goals": [[1, 2], [3, 1]]},
         # one goal next to the start, one never reached: unequal weights when it stops
@@ -111,6 +118,7 @@ def rows_without_clock(run_dir) -> list[dict]:
         "maze",
         "maze-flat",
         "maze-reselect",
+        "maze-goal-keep-code",
         "grid-dqn",
         "grid-goal-curriculum",
         "arena-standardized-goal-dropout",
