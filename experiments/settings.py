@@ -289,7 +289,8 @@ class NeuralConfig(NeuralParams):
         if self.hindsight_keeps_code and not (self.worker_goal and self.worker_hindsight):
             raise ConfigError(
                 "hindsight_keeps_code relabels the goal of a goal-seeing worker's hindsight: "
-                "set worker_goal and worker_hindsight too, or hindsight_keeps_code 0"
+                "set worker_goal and worker_hindsight too, or hindsight_keeps_code 0 "
+                "(--hindsight-keeps-code 0)"
             )
 
     def world_settings(self) -> WorldSettings:

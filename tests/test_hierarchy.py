@@ -194,12 +194,16 @@ def test_a_config_based_on_another_says_only_what_it_changes(tmp_path):
     shipped = build_config(NeuralConfig, config_path("point_maze_plus_4goals"), None)
     variant = tmp_path / "sub" / "mine.toml"
     variant.parent.mkdir()
-    variant.write_text('base = "point_maze_plus_4goals"\nworker_goal = false\ncodes = 2\n')
+    variant.write_text(
+        'base = "point_maze_plus_4goals"\n'
+        "worker_goal = false\nhindsight_keeps_code = 0\ncodes = 2\n"
+    )
     again = tmp_path / "again.toml"  # a base given as a file, relative to the including one
     again.write_text('base = "sub/mine.toml"\nseed = 7\n')
     config = build_config(NeuralConfig, again, None)
-    assert (config.worker_goal, config.codes, config.seed) == (False, 2, 7)
-    changed = {"worker_goal", "codes", "seed"}
+    got = (config.worker_goal, config.hindsight_keeps_code, config.codes, config.seed)
+    assert got == (False, 0, 2, 7)
+    changed = {"worker_goal", "hindsight_keeps_code", "codes", "seed"}
     for f in dataclasses.fields(NeuralConfig):
         if f.name not in changed:
             assert getattr(config, f.name) == getattr(shipped, f.name), f.name
