@@ -215,6 +215,12 @@ def cmd_reproduce(args: argparse.Namespace) -> None:
     )
 
 
+def cmd_compare(args: argparse.Namespace) -> None:
+    from experiments import compare
+
+    compare.run(Path(args.a), Path(args.b), args.method_a, args.method_b, args.results)
+
+
 class DefaultsFormatter(argparse.ArgumentDefaultsHelpFormatter):
     """Shows a default where there is one to show (not None, not a flag's False), once."""
 
@@ -376,3 +382,15 @@ def add_study_commands(sub: argparse._SubParsersAction) -> None:
     rep.add_argument("--results", metavar="FILE.json", help="also write the summary here (+ .md)")
     add_engine_args(rep)
     rep.set_defaults(func=cmd_reproduce)
+
+    cmp = command_parser(
+        sub, "compare", "one method's env steps to 0.9 success over another's, with a 95 % CI"
+    )
+    cmp.add_argument("a", metavar="A.json", help="sweep summary of the method on top (A)")
+    cmp.add_argument("b", metavar="B.json", help="sweep summary of the baseline (B); may be A")
+    cmp.add_argument("--method-a", help="A's method where its file holds several (e.g. ihrl)")
+    cmp.add_argument("--method-b", help="B's method where its file holds several (e.g. flat_her)")
+    cmp.add_argument(
+        "--results", metavar="FILE.json", help="also write the comparison here (+ .md)"
+    )
+    cmp.set_defaults(func=cmd_compare)

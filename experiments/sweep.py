@@ -35,6 +35,9 @@ METRICS = (
 )
 
 
+BASELINE = "flat_her"  # a study with it reports every other method's steps over its own
+
+
 def markdown(name: str, rows: list[dict], adapt_steps: int) -> str:
     lines = [
         f"### {name} (median · IQM [95 % bootstrap CI] (min–max) over seeds; held-out after "
@@ -43,10 +46,20 @@ def markdown(name: str, rows: list[dict], adapt_steps: int) -> str:
         "| method | seeds | " + " | ".join(METRICS) + " |",
         "|---" * (len(METRICS) + 2) + "|",
     ]
-    for method in dict.fromkeys(r["method"] for r in rows):
-        sel = [r["summary"] for r in rows if r["method"] == method]
+    by_method = {
+        m: [r["summary"] for r in rows if r["method"] == m]
+        for m in dict.fromkeys(r["method"] for r in rows)
+    }
+    for method, sel in by_method.items():
         cells = [cell(aggregate([s.get(m) for s in sel])) for m in METRICS]
         lines.append(f"| {method} | {len(sel)} | " + " | ".join(cells) + " |")
+    if BASELINE in by_method and len(by_method) > 1:
+        from experiments.compare import ratio_line
+
+        lines.append("")
+        for method, sel in by_method.items():
+            if method != BASELINE:
+                lines.append(ratio_line(method, sel, BASELINE, by_method[BASELINE]))
     return "\n".join(lines) + "\n"
 
 

@@ -31,6 +31,7 @@ LAYERS = [
         "experiments.bench_grid",
         "experiments.bench_point",
         "experiments.bench_cli",
+        "experiments.compare",
     ],
     ["experiments.trials"],
     ["experiments.reproduce", "experiments.sweep"],

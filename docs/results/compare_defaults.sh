@@ -1,0 +1,13 @@
+#!/usr/bin/env bash
+# The hierarchy with the shipped defaults (half of the worker's relabels keep the code) over
+# flat SAC + HER, env steps to 0.9 training success, each world's committed 5-seed studies.
+# Run from the repository root: bash docs/results/compare_defaults.sh
+set -euo pipefail
+r=docs/results
+cmp() { ihrl compare "$r/$1.json" "$r/$2.json" --method-a ihrl --method-b flat_her --results "$r/compare_$3.json"; }
+cmp sweep_point_maze_plus_keep_code sweep_point_maze_plus plus
+cmp sweep_point_maze_u_keep_code sweep_point_maze_u_flat_rerun u_maze
+cmp sweep_point_maze_pinwheel_keep_code sweep_point_maze_pinwheel pinwheel
+cmp sweep_point_maze_fork_keep_code sweep_point_maze_fork fork
+cmp sweep_point_maze_uneven_arms_keep_code sweep_point_maze_uneven_arms_flat5 uneven_arms
+cmp sweep_point_arena_120k_ihrl sweep_point_arena_120k_flat arena_120k

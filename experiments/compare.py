@@ -1,0 +1,114 @@
+"""``ihrl compare A.json B.json``: is one method faster to a level of success than another?
+
+Reads two sweep summaries (``ihrl sweep --results``; the same file twice for two methods of one
+study) and reports, for the env steps to 0.9 success while exploring and in greedy
+evaluation, median(A) / median(B) with a 95 % bootstrap CI over each side's seeds: a ratio
+whose interval holds 1 is a difference the seeds do not resolve.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from experiments.config import ConfigError
+from experiments.rundir import atomic_write_bytes, read_json, write_json
+from experiments.stats import ratio_cell, steps_ratio
+
+COMPARED = {
+    "steps_to_train_success_0_9": "to 0.9 exploring",
+    "steps_to_eval_success_0_9": "to 0.9 greedy",
+}
+
+
+def method_summaries(path: Path, method: str | None) -> tuple[str, list[dict]]:
+    """The per-seed summaries of ``method`` in a sweep summary file (its only method if None)."""
+    data = read_json(path)
+    rows = data.get("rows") if isinstance(data, dict) else None
+    if not isinstance(rows, list) or not all(
+        isinstance(r, dict) and "method" in r and isinstance(r.get("summary"), dict) for r in rows
+    ):
+        raise ConfigError(
+            f"{str(path)!r} is not a sweep summary (rows of method and summary): give a file "
+            "written by ihrl sweep --results"
+        )
+    methods = list(dict.fromkeys(r["method"] for r in rows))
+    if method is None:
+        if len(methods) != 1:
+            raise ConfigError(
+                f"{str(path)!r} holds methods {', '.join(methods)}: name one with --method-a / "
+                "--method-b"
+            )
+        method = methods[0]
+    if method not in methods:
+        raise ConfigError(f"{str(path)!r} has no method {method!r} (it holds {', '.join(methods)})")
+    picked = sorted((r for r in rows if r["method"] == method), key=lambda r: r.get("seed", 0))
+    return method, [r["summary"] for r in picked]
+
+
+def compare(a: Path, b: Path, method_a: str | None = None, method_b: str | None = None) -> dict:
+    name_a, rows_a = method_summaries(a, method_a)
+    name_b, rows_b = method_summaries(b, method_b)
+    return {
+        "a": {"file": str(a), "method": name_a, "seeds": len(rows_a)},
+        "b": {"file": str(b), "method": name_b, "seeds": len(rows_b)},
+        "ratios": {m: metric_ratio(rows_a, rows_b, m) for m in COMPARED},
+    }
+
+
+def metric_ratio(rows_a: list[dict], rows_b: list[dict], metric: str) -> dict | None:
+    """:func:`steps_ratio` of one metric; None where a summary lacks it (a study older than
+    the metric: absent is not measured, unlike None, never reached)."""
+    if any(metric not in r for r in (*rows_a, *rows_b)):
+        return None
+    return steps_ratio([r[metric] for r in rows_a], [r[metric] for r in rows_b])
+
+
+def cell_of(ratio: dict | None) -> str:
+    return "not measured" if ratio is None else ratio_cell(ratio)
+
+
+def ratio_line(top: str, rows_a: list[dict], base: str, rows_b: list[dict]) -> str:
+    """One line under a sweep's table: ``top``'s env steps over ``base``'s, each metric."""
+    cells = [f"{label} {cell_of(metric_ratio(rows_a, rows_b, m))}" for m, label in COMPARED.items()]
+    return f"{top} / {base} median env steps [95 % bootstrap CI]: " + "; ".join(cells)
+
+
+def markdown(result: dict) -> str:
+    a, b = result["a"], result["b"]
+    lines = [
+        f"### {a['method']} ({a['file']}, {a['seeds']} seeds) over {b['method']} "
+        f"({b['file']}, {b['seeds']} seeds)",
+        "",
+        "median env steps of A over B's, [95 % bootstrap CI over each side's seeds]; a run that "
+        "never gets there counts as infinitely many steps",
+        "",
+        "| metric | median A | median B | A / B |",
+        "|---|---|---|---|",
+    ]
+    for metric, label in COMPARED.items():
+        r = result["ratios"][metric]
+        meds = (r["medians"] or [None, None]) if r else ["not measured"] * 2
+        cells = [m if isinstance(m, str) else "inf" if m is None else f"{m:.0f}" for m in meds]
+        lines.append(f"| {label} (`{metric}`) | {cells[0]} | {cells[1]} | {cell_of(r)} |")
+    return "\n".join(lines) + "\n"
+
+
+def run(
+    a: Path,
+    b: Path,
+    method_a: str | None = None,
+    method_b: str | None = None,
+    results: Path | None = None,
+) -> dict:
+    if results and Path(results).with_suffix(".json").resolve() in {
+        Path(a).resolve(),
+        Path(b).resolve(),
+    }:
+        raise ConfigError(f"--results {str(results)!r} would overwrite an input: name another file")
+    result = compare(Path(a), Path(b), method_a, method_b)
+    table = markdown(result)
+    if results:
+        write_json(Path(results), result)
+        atomic_write_bytes(Path(results).with_suffix(".md"), table.encode())
+    print(table, end="")
+    return result

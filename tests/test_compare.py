@@ -1,0 +1,74 @@
+"""``ihrl compare``: one method's env steps to 0.9 success over another's, from sweep files."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+from experiments.cli import main
+
+
+def sweep_file(path, method_steps: dict) -> str:
+    """A sweep summary as ``ihrl sweep --results`` writes it: rows of method, seed, summary."""
+    rows = [
+        {
+            "method": method,
+            "seed": seed,
+            "summary": {"steps_to_train_success_0_9": s, "steps_to_eval_success_0_9": s},
+        }
+        for method, steps in method_steps.items()
+        for seed, s in enumerate(steps)
+    ]
+    path.write_text(json.dumps({"rows": rows}))
+    return str(path)
+
+
+def test_compare_writes_the_ratio_of_medians_of_two_sweeps(tmp_path, capsys):
+    hier = sweep_file(tmp_path / "h.json", {"ihrl": [60000, 65000, 70000, None, 65000]})
+    both = sweep_file(tmp_path / "b.json", {"ihrl": [1], "flat_her": [50000, 50000, 65000]})
+    out = tmp_path / "cmp" / "ratio.json"
+    assert main(["compare", hier, both, "--method-b", "flat_her", "--results", str(out)]) == 0
+    result = json.loads(out.read_text())
+    exploring = result["ratios"]["steps_to_train_success_0_9"]
+    assert exploring["medians"] == [65000.0, 50000.0] and exploring["ratio"] == 1.3
+    assert exploring["never"] == [1, 0]
+    assert (result["a"]["method"], result["b"]["method"]) == ("ihrl", "flat_her")
+    table = out.with_suffix(".md").read_text()
+    assert "| 65000 | 50000 | 1.3 [" in table and table in capsys.readouterr().out
+
+
+def test_compare_refuses_what_it_cannot_read_in_one_line(tmp_path, refused):
+    both = sweep_file(tmp_path / "b.json", {"ihrl": [1], "flat_her": [2]})
+    other = tmp_path / "notes.json"
+    other.write_text('{"rows": [1, 2]}')
+    out = tmp_path / "r.json"
+    refused(["compare", str(other), both, "--results", str(out)], "is not a sweep", never=out)
+    refused(["compare", both, both], "holds methods ihrl, flat_her: name one with --method-a")
+    refused(["compare", both, both, "--method-a", "mlsh"], "has no method 'mlsh'")
+    refused(["compare", str(tmp_path / "gone.json"), both], "cannot read")
+    args = ["--method-a", "ihrl", "--method-b", "flat_her", "--results", both]
+    refused(["compare", both, both, *args], "would overwrite an input")
+    assert json.loads((tmp_path / "b.json").read_text())["rows"][0]["method"] == "ihrl"
+
+
+def test_a_sweep_with_the_flat_baseline_reports_every_method_over_it(tmp_path):
+    from experiments.sweep import markdown
+
+    path = sweep_file(tmp_path / "s.json", {"ihrl": [30000, 40000], "flat_her": [40000, 40000]})
+    table = markdown("plus", json.loads(Path(path).read_text())["rows"], 0)
+    assert "ihrl / flat_her median env steps [95 % bootstrap CI]: to 0.9 exploring 0.875 [" in table
+    only = sweep_file(tmp_path / "o.json", {"ihrl": [30000]})
+    assert "flat_her median" not in markdown("plus", json.loads(Path(only).read_text())["rows"], 0)
+
+
+def test_a_metric_an_older_summary_lacks_is_not_measured_not_never_reached(tmp_path, capsys):
+    new = sweep_file(tmp_path / "new.json", {"ihrl": [30000, 30000]})
+    old = tmp_path / "old.json"
+    rows = [{"method": "flat_her", "seed": 0, "summary": {"steps_to_train_success_0_9": 35000}}]
+    old.write_text(json.dumps({"rows": rows}))
+    out = tmp_path / "r.json"
+    assert main(["compare", new, str(old), "--results", str(out)]) == 0
+    ratios = json.loads(out.read_text())["ratios"]
+    assert ratios["steps_to_eval_success_0_9"] is None
+    assert ratios["steps_to_train_success_0_9"]["ratio"] == 30000 / 35000
+    assert "| not measured | not measured | not measured |" in capsys.readouterr().out
