@@ -384,7 +384,7 @@ def add_study_commands(sub: argparse._SubParsersAction) -> None:
     rep.set_defaults(func=cmd_reproduce)
 
     cmp = command_parser(
-        sub, "compare", "one method's env steps to 0.9 success over another's, with a 95 % CI"
+        sub, "compare", "one method's env steps to 0.9 success over another's, with a bootstrap CI"
     )
     cmp.add_argument("a", metavar="A.json", help="sweep summary of the method on top (A)")
     cmp.add_argument("b", metavar="B.json", help="sweep summary of the baseline (B); may be A")
