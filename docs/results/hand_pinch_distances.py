@@ -29,17 +29,15 @@ def main() -> None:
     rows = []
     for goal, finger in zip(env.goals, env.goal_fingers, strict=True):
         per_tip = np.linalg.norm((goal - start).reshape(5, 3), axis=1)
-        rows.append(
-            {
-                "goal": env.goal_name(goal),
-                "trains": any(np.array_equal(goal, g) for g in env.train_goals),
-                "distance_m": float(np.linalg.norm(goal - start)),
-                "per_fingertip_m": dict(zip(FINGERS, per_tip.round(5).tolist(), strict=True)),
-                "finger": finger,
-            }
-        )
-        row = rows[-1]
+        row = {
+            "goal": env.goal_name(goal),
+            "trains": any(np.array_equal(goal, g) for g in env.train_goals),
+            "distance_m": float(np.linalg.norm(goal - start)),
+            "per_fingertip_m": dict(zip(FINGERS, per_tip.round(5).tolist(), strict=True)),
+            "finger": finger,
+        }
         print(f"{row['goal']:<16} trains={row['trains']!s:<5} {row['distance_m']:.4f} m")
+        rows.append(row)
     spread = max(float(np.abs(s - start).max()) for s in starts.values())
     env.close()
     write_json(OUT, {"start_differs_by_seed_m": spread, "goals": rows})
