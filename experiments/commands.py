@@ -138,6 +138,8 @@ def cmd_sweep(args: argparse.Namespace) -> None:
     if args.search:
         if not args.space:
             raise ConfigError("--search needs --space FILE.toml (the config keys to search)")
+        if args.first_seed:
+            raise ConfigError("--search trains seed 0 only: drop --first-seed")
         sweep.run_search(
             args.config,
             out,
@@ -153,6 +155,7 @@ def cmd_sweep(args: argparse.Namespace) -> None:
         args.config,
         out,
         seeds=args.seeds,
+        first_seed=args.first_seed,
         methods=tuple(args.methods),
         adapt_steps=args.adapt_steps,
         engine=engine_of(args),
@@ -336,6 +339,13 @@ def add_study_commands(sub: argparse._SubParsersAction) -> None:
     sw = command_parser(sub, "sweep", "a config over seeds and methods (or a search), any world")
     sw.add_argument("config", help="shipped config name or TOML file")
     sw.add_argument("--seeds", type=at_least(1), default=3, help="seeds per method (0, 1, ...)")
+    sw.add_argument(
+        "--first-seed",
+        type=at_least(0),
+        default=0,
+        help="seeds run from here (--first-seed 5 --seeds 5: seeds 5-9), to add seeds to a "
+        "finished study or to split one over machines; ihrl compare merges the summaries",
+    )
     sw.add_argument(
         "--methods",
         nargs="+",

@@ -86,20 +86,23 @@ def run(
     out: Path,
     seeds: int = 3,
     methods: tuple[str, ...] = ("ihrl", "flat_her"),
+    first_seed: int = 0,
     adapt_steps: int = 10_000,
     engine: Engine | None = None,
     results: Path | None = None,
     keep_assignment: bool = KEEP_ASSIGNMENT,
 ) -> list[dict]:
-    """Every (method, seed) of a config; a grid config trains the tabular hierarchy only.
-    ``keep_assignment``: the held-out adaptation's ``adapt_keep_assignment``."""
+    """Every (method, seed) of a config, seeds ``first_seed`` on; a grid config trains the
+    tabular hierarchy only. ``keep_assignment``: the held-out adaptation's
+    ``adapt_keep_assignment``."""
     out = prepare_out_dir(Path(out).resolve())  # trials run elsewhere (Ray: another cwd)
     engine = engine or Engine()
     study = new_study(out, engine)
     base, trial = trial_of(name, out, adapt_steps, study, keep_assignment)
     if trial is grid_row:
         methods = ("ihrl",)
-    jobs = [{**base, "method": m, "seed": s} for m in methods for s in range(seeds)]
+    seed_range = range(first_seed, first_seed + seeds)
+    jobs = [{**base, "method": m, "seed": s} for m in methods for s in seed_range]
     started = time.perf_counter()
     rows = run_trials("sweep", jobs, trial, out, engine)
     extra = {"adapt_keep_assignment": keep_assignment} if trial is neural_trial else None
