@@ -221,7 +221,15 @@ def cmd_reproduce(args: argparse.Namespace) -> None:
 def cmd_compare(args: argparse.Namespace) -> None:
     from experiments import compare
 
-    compare.run(Path(args.a), Path(args.b), args.method_a, args.method_b, args.results)
+    compare.run(
+        Path(args.a),
+        Path(args.b),
+        args.method_a,
+        args.method_b,
+        args.results,
+        more_a=tuple(map(Path, args.more_a)),
+        more_b=tuple(map(Path, args.more_b)),
+    )
 
 
 class DefaultsFormatter(argparse.ArgumentDefaultsHelpFormatter):
@@ -400,6 +408,15 @@ def add_study_commands(sub: argparse._SubParsersAction) -> None:
     cmp.add_argument("b", metavar="B.json", help="sweep summary of the baseline (B); may be A")
     cmp.add_argument("--method-a", help="A's method where its file holds several (e.g. ihrl)")
     cmp.add_argument("--method-b", help="B's method where its file holds several (e.g. flat_her)")
+    for s in ("a", "b"):
+        cmp.add_argument(
+            f"--more-{s}",
+            nargs="+",
+            default=[],
+            metavar="FILE.json",
+            help=f"further seeds of {s.upper()}'s config (ihrl sweep --first-seed), merged with "
+            f"{s.upper()}.json; a seed given twice is an error",
+        )
     cmp.add_argument(
         "--results", metavar="FILE.json", help="also write the comparison here (+ .md)"
     )

@@ -8,7 +8,7 @@ from pathlib import Path
 from experiments.cli import main
 
 
-def sweep_file(path, method_steps: dict) -> str:
+def sweep_file(path, method_steps: dict, first_seed: int = 0) -> str:
     """A sweep summary as ``ihrl sweep --results`` writes it: rows of method, seed, summary."""
     rows = [
         {
@@ -17,7 +17,7 @@ def sweep_file(path, method_steps: dict) -> str:
             "summary": {"steps_to_train_success_0_9": s, "steps_to_eval_success_0_9": s},
         }
         for method, steps in method_steps.items()
-        for seed, s in enumerate(steps)
+        for seed, s in enumerate(steps, start=first_seed)
     ]
     path.write_text(json.dumps({"rows": rows}))
     return str(path)
@@ -72,3 +72,21 @@ def test_a_metric_an_older_summary_lacks_is_not_measured_not_never_reached(tmp_p
     assert ratios["steps_to_eval_success_0_9"] is None
     assert ratios["steps_to_train_success_0_9"]["ratio"] == 30000 / 35000
     assert "| not measured | not measured | not measured |" in capsys.readouterr().out
+
+
+def test_compare_merges_a_study_with_its_added_seeds_and_refuses_a_seed_twice(tmp_path, refused):
+    first = sweep_file(tmp_path / "a.json", {"ihrl": [60000, 90000]})
+    added = sweep_file(tmp_path / "a5.json", {"ihrl": [70000, 80000, 100000]}, first_seed=2)
+    flat = sweep_file(tmp_path / "b.json", {"flat_her": [50000, 50000]})
+    flat_more = sweep_file(tmp_path / "b5.json", {"ihrl": [1], "flat_her": [80000]}, first_seed=2)
+    out = tmp_path / "r.json"
+    argv = ["compare", first, flat, "--more-a", added, "--more-b", flat_more]
+    assert main([*argv, "--method-b", "flat_her", "--results", str(out)]) == 0
+    result = json.loads(out.read_text())
+    assert (result["a"]["seeds"], result["b"]["seeds"]) == (5, 3)
+    assert result["a"]["more_files"] == [added]
+    assert result["ratios"]["steps_to_train_success_0_9"]["medians"] == [80000.0, 50000.0]
+    assert f"({first} + {added}, 5 seeds)" in out.with_suffix(".md").read_text()
+    refused(["compare", first, flat, "--more-a", first], f"seed 0 of ihrl is in both {first!r}")
+    refused(["compare", first, flat, "--more-a", flat], "has no method 'ihrl'")
+    refused([*argv, "--method-b", "flat_her", "--results", added], "would overwrite an input")

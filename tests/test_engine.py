@@ -262,3 +262,25 @@ def test_reproduce_starts_the_longest_trials_first_and_keeps_the_tables_order(
     assert started == [(c, s) for c in configs for s in (0, 1)]
     table = ["open_4goals", "four_rooms_4goals", "open_8goals", "four_rooms_8goals"]
     assert [(r["config"], r["seed"]) for r in rows] == [(c, s) for c in table for s in (0, 1)]
+
+
+def test_first_seed_adds_the_seeds_a_longer_sweep_would_have_run(tmp_path, refused):
+    """``--first-seed 1 --seeds 1`` runs seed 1 as ``--seeds 2`` does, so a finished study's
+    seeds can be extended (or split over machines) and merged by ``ihrl compare``."""
+    from experiments.cli import main
+
+    config = tiny_grid_config(tmp_path)
+    sweep = ["sweep", str(config), "--adapt-steps", "0", "--engine", "serial"]
+    assert main([*sweep, "--seeds", "2", "--out", str(tmp_path / "both")]) == 0
+    assert main([*sweep, "--seeds", "1", "--first-seed", "1", "--out", str(tmp_path / "more")]) == 0
+    both, more = (
+        json.loads((tmp_path / name / "summary.json").read_text())["rows"]
+        for name in ("both", "more")
+    )
+    assert [r["seed"] for r in more] == [1] and (tmp_path / "more" / "corridor" / "seed1").is_dir()
+    clockless = [{k: v for k, v in r["summary"].items() if k != "wall_clock_s"} for r in both]
+    assert {k: v for k, v in more[0]["summary"].items() if k != "wall_clock_s"} == clockless[1]
+    space = tmp_path / "space.toml"
+    space.write_text("lr = {uniform = [0.1, 0.5]}\n")
+    search = [*sweep, "--search", "random", "--space", str(space), "--first-seed", "2"]
+    refused(search, "--search trains seed 0 only: drop --first-seed")
