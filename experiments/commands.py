@@ -233,11 +233,13 @@ def cmd_compare(args: argparse.Namespace) -> None:
 
 
 class DefaultsFormatter(argparse.ArgumentDefaultsHelpFormatter):
-    """Shows a default where there is one to show (not None, not a flag's False), once."""
+    """Shows a default where there is one to show (not None, not a flag's False, not an empty
+    list), once; a default of 0 is shown (``0 in (False,)`` would hide it)."""
 
     def _get_help_string(self, action: argparse.Action) -> str:
         text = action.help or ""
-        if "(default:" in text or action.default in (None, False, argparse.SUPPRESS):
+        nothing = action.default is None or action.default is False or action.default == []
+        if "(default:" in text or nothing or action.default == argparse.SUPPRESS:
             return text
         return super()._get_help_string(action)
 

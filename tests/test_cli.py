@@ -14,6 +14,16 @@ def test_help_lists_subcommands(capsys):
         assert command in out
 
 
+def test_help_shows_a_default_of_0_and_no_empty_list(capsys):
+    """``0 in (None, False)`` is true, so a plain membership test hid every default of 0."""
+    assert main(["sweep", "--help"]) == 0
+    assert "over machines; ihrl compare merges the summaries (default: 0)" in " ".join(
+        capsys.readouterr().out.split()
+    )
+    assert main(["compare", "--help"]) == 0
+    assert "(default: [])" not in capsys.readouterr().out
+
+
 def test_mazes_prints_layouts(capsys):
     assert main(["mazes", "u_maze"]) == 0
     assert "#S..#" in capsys.readouterr().out
