@@ -11,3 +11,9 @@ cmp sweep_point_maze_pinwheel_keep_code sweep_point_maze_pinwheel pinwheel
 cmp sweep_point_maze_fork_keep_code sweep_point_maze_fork fork
 cmp sweep_point_maze_uneven_arms_keep_code sweep_point_maze_uneven_arms_flat5 uneven_arms
 cmp sweep_point_arena_120k_ihrl sweep_point_arena_120k_flat arena_120k
+# The pinwheel with ten seeds a side: the 5-seed studies above and their seeds 5-9
+# (ihrl sweep --first-seed 5), each side read as one set of seeds
+ihrl compare "$r/sweep_point_maze_pinwheel_keep_code.json" "$r/sweep_point_maze_pinwheel.json" \
+  --more-a "$r/sweep_point_maze_pinwheel_keep_code_seeds5_9.json" \
+  --more-b "$r/sweep_point_maze_pinwheel_flat_seeds5_9.json" \
+  --method-a ihrl --method-b flat_her --results "$r/compare_pinwheel_10seeds.json"
