@@ -17,3 +17,8 @@ ihrl compare "$r/sweep_point_maze_pinwheel_keep_code.json" "$r/sweep_point_maze_
   --more-a "$r/sweep_point_maze_pinwheel_keep_code_seeds5_9.json" \
   --more-b "$r/sweep_point_maze_pinwheel_flat_seeds5_9.json" \
   --method-a ihrl --method-b flat_her --results "$r/compare_pinwheel_10seeds.json"
+# The uneven arms with ten seeds a side, the same way
+ihrl compare "$r/sweep_point_maze_uneven_arms_keep_code.json" "$r/sweep_point_maze_uneven_arms_flat5.json" \
+  --more-a "$r/sweep_point_maze_uneven_arms_keep_code_seeds5_9.json" \
+  --more-b "$r/sweep_point_maze_uneven_arms_flat_seeds5_9.json" \
+  --method-a ihrl --method-b flat_her --results "$r/compare_uneven_arms_10seeds.json"
