@@ -105,7 +105,7 @@ def ratio_line(top: str, rows_a: list[dict], base: str, rows_b: list[dict]) -> s
 
 def markdown(result: dict) -> str:
     a, b = result["a"], result["b"]
-    files_a, files_b = (" + ".join([s["file"], *s.get("more_files", [])]) for s in (a, b))
+    files_a, files_b = (" + ".join([s["file"], *s["more_files"]]) for s in (a, b))
     lines = [
         f"### {a['method']} ({files_a}, {a['seeds']} seeds) over {b['method']} "
         f"({files_b}, {b['seeds']} seeds)",

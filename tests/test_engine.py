@@ -23,6 +23,11 @@ def jobs(out: Path, study: str, seeds=(0, 1)) -> list[dict]:
     return [{**base, "config": "open_4goals", "seed": s, "overrides": FAST} for s in seeds]
 
 
+def without_clock(rows: list[dict]) -> list[dict]:
+    """Sweep rows' summaries without their wall clocks, the one thing a re-run changes."""
+    return [{k: v for k, v in r["summary"].items() if k != "wall_clock_s"} for r in rows]
+
+
 def strip(row: dict) -> dict:
     return {k: v for k, v in row["train"].items() if k != "wall_clock_s"}
 
@@ -60,9 +65,6 @@ def test_a_sweep_through_address_on_a_two_node_cluster_gives_the_serial_rows(tmp
         json.loads((tmp_path / name / "summary.json").read_text())["rows"]
         for name in ("ray", "beside", "serial")
     )
-
-    def without_clock(rows: list[dict]) -> list[dict]:
-        return [{k: v for k, v in r["summary"].items() if k != "wall_clock_s"} for r in rows]
 
     assert without_clock(ray_rows) == without_clock(serial_rows) == without_clock(beside_rows)
     assert (tmp_path / "ray" / "corridor" / "seed1" / "metrics.json").is_file()
@@ -278,8 +280,7 @@ def test_first_seed_adds_the_seeds_a_longer_sweep_would_have_run(tmp_path, refus
         for name in ("both", "more")
     )
     assert [r["seed"] for r in more] == [1] and (tmp_path / "more" / "corridor" / "seed1").is_dir()
-    clockless = [{k: v for k, v in r["summary"].items() if k != "wall_clock_s"} for r in both]
-    assert {k: v for k, v in more[0]["summary"].items() if k != "wall_clock_s"} == clockless[1]
+    assert without_clock(more) == without_clock(both[1:])
     space = tmp_path / "space.toml"
     space.write_text("lr = {uniform = [0.1, 0.5]}\n")
     search = [*sweep, "--search", "random", "--space", str(space), "--first-seed", "2"]

@@ -4,21 +4,23 @@
 # Run from the repository root: bash docs/results/compare_defaults.sh
 set -euo pipefail
 r=docs/results
-cmp() { ihrl compare "$r/$1.json" "$r/$2.json" --method-a ihrl --method-b flat_her --results "$r/compare_$3.json"; }
+# cmp A B NAME [more ihrl compare options]
+cmp() {
+  local a=$1 b=$2 name=$3
+  shift 3
+  ihrl compare "$r/$a.json" "$r/$b.json" --method-a ihrl --method-b flat_her --results "$r/compare_$name.json" "$@"
+}
 cmp sweep_point_maze_plus_keep_code sweep_point_maze_plus plus
 cmp sweep_point_maze_u_keep_code sweep_point_maze_u_flat_rerun u_maze
 cmp sweep_point_maze_pinwheel_keep_code sweep_point_maze_pinwheel pinwheel
 cmp sweep_point_maze_fork_keep_code sweep_point_maze_fork fork
 cmp sweep_point_maze_uneven_arms_keep_code sweep_point_maze_uneven_arms_flat5 uneven_arms
 cmp sweep_point_arena_120k_ihrl sweep_point_arena_120k_flat arena_120k
-# The pinwheel with ten seeds a side: the 5-seed studies above and their seeds 5-9
-# (ihrl sweep --first-seed 5), each side read as one set of seeds
-ihrl compare "$r/sweep_point_maze_pinwheel_keep_code.json" "$r/sweep_point_maze_pinwheel.json" \
+# The pinwheel and the uneven arms with ten seeds a side: the 5-seed studies above and their
+# seeds 5-9 (ihrl sweep --first-seed 5), each side read as one set of seeds
+cmp sweep_point_maze_pinwheel_keep_code sweep_point_maze_pinwheel pinwheel_10seeds \
   --more-a "$r/sweep_point_maze_pinwheel_keep_code_seeds5_9.json" \
-  --more-b "$r/sweep_point_maze_pinwheel_flat_seeds5_9.json" \
-  --method-a ihrl --method-b flat_her --results "$r/compare_pinwheel_10seeds.json"
-# The uneven arms with ten seeds a side, the same way
-ihrl compare "$r/sweep_point_maze_uneven_arms_keep_code.json" "$r/sweep_point_maze_uneven_arms_flat5.json" \
+  --more-b "$r/sweep_point_maze_pinwheel_flat_seeds5_9.json"
+cmp sweep_point_maze_uneven_arms_keep_code sweep_point_maze_uneven_arms_flat5 uneven_arms_10seeds \
   --more-a "$r/sweep_point_maze_uneven_arms_keep_code_seeds5_9.json" \
-  --more-b "$r/sweep_point_maze_uneven_arms_flat_seeds5_9.json" \
-  --method-a ihrl --method-b flat_her --results "$r/compare_uneven_arms_10seeds.json"
+  --more-b "$r/sweep_point_maze_uneven_arms_flat_seeds5_9.json"
