@@ -123,14 +123,26 @@ def measure(run: NeuralRun, episodes: list[Episode]) -> dict:
     return row
 
 
+def by_goal(episodes: list[Episode], n_goals: int) -> list[list[Episode]]:
+    """Goal-major evaluation episodes (:func:`evaluation`) split into each goal's."""
+    repeats = len(episodes) // n_goals
+    return [episodes[i * repeats : (i + 1) * repeats] for i in range(n_goals)]
+
+
+def win_rate_per_goal(episodes: list[Episode], n_goals: int) -> list[float]:
+    """Each training goal's greedy success rate, in the order of the run's training goals:
+    which goal a method learns last (a metrics row's ``win_rate`` pools them)."""
+    return [float(np.mean([ep.success for ep in eps])) for eps in by_goal(episodes, n_goals)]
+
+
 def summary(run: NeuralRun) -> dict:
     """Final tables: the numbers ``metrics.json`` reports."""
     episodes = evaluation(run)
     m = measure(run, episodes)
     world: MultiGoalEnv = run.eval_env.unwrapped
     goals = [world.goal_name(g) for g in world.train_goals]
-    repeats = len(episodes) // len(goals)
-    per_goal = [episodes[i * repeats : (i + 1) * repeats] for i in range(len(goals))]
+    per_goal = by_goal(episodes, len(goals))
+    repeats = len(per_goal[0])
     rows = [i for i in range(len(goals)) for _ in range(repeats)]
     table = contingency(episodes, rows, run.config.codes)
     return {

@@ -241,6 +241,8 @@ class NeuralTraining:
         row = {"env_steps": self.env_steps, "master_eps": self.hierarchy.master_eps}
         episodes = evaluate_neural.evaluation(self)
         row.update(evaluate_neural.measure(self, episodes))
+        n_goals = len(self.eval_env.unwrapped.train_goals)
+        row["win_rate_per_goal"] = evaluate_neural.win_rate_per_goal(episodes, n_goals)
         if self.config.record_training:
             from experiments.episodes import neural_recorded
 

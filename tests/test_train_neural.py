@@ -61,6 +61,18 @@ def test_smoke_run_writes_a_complete_run_directory(tmp_path, world):
     for key, name in (("train_success", "train"), ("win_rate", "eval")):
         first = next((r["env_steps"] for r in rows if r[key] >= 0.9), None)
         assert summary[f"steps_to_{name}_success_0_9"] == first
+    for r in rows:  # each goal's share of the pooled greedy success, every goal as often
+        assert len(r["win_rate_per_goal"]) == n_goals
+        assert np.mean(r["win_rate_per_goal"]) == pytest.approx(r["win_rate"])
+
+
+def test_win_rate_per_goal_reads_the_goal_major_evaluation_in_training_goal_order():
+    from agents.episode import Episode
+    from experiments.evaluate_neural import win_rate_per_goal
+
+    outcomes = [True, True, False, False, False, False, True, False, True]  # 3 goals x 3
+    episodes = [Episode(goal=i // 3, success=ok, length=1) for i, ok in enumerate(outcomes)]
+    assert win_rate_per_goal(episodes, 3) == pytest.approx([2 / 3, 0.0, 2 / 3])
 
 
 def tiny_config(**overrides) -> train_neural.NeuralConfig:
