@@ -109,12 +109,12 @@ def cmd_generalize_neural(args: argparse.Namespace) -> None:
     from experiments import generalize_neural as gn
 
     config = build_config(AdaptConfig, None, args)
-    if args.out:
-        prepare_out_dir(Path(args.out))  # an unwritable output fails before the protocol runs
+    run, where = Path(args.run), {"resume": args.resume, "overwrite": args.overwrite}
     if config.physics_changed:
-        print(gn.format_transfer(gn.transfer(Path(args.run), config, args.out)))
+        print(gn.format_transfer(gn.transfer(run, config, args.out, **where)))
     else:
-        print(gn.format_table(gn.run(Path(args.run), config, args.out)))
+        result = gn.run(run, config, args.out, progress=not args.no_progress, **where)
+        print(gn.format_table(result))
 
 
 def engine_of(args: argparse.Namespace):
@@ -185,16 +185,28 @@ def cmd_generalize_grid(args: argparse.Namespace) -> None:
     from experiments import train_grid
 
     gen = build_config(GeneralizeConfig, None, args)
+    out = Path(args.out or "runs/generalize-grid")
+    if (out / "generalization.json").is_file() and not args.overwrite:
+        raise ConfigError(
+            f"{str(out / 'generalization.json')!r} holds a result; replace it with --overwrite, "
+            "or choose another --out"
+        )
     if args.run:
         refuse_training_options(args)
         training = train_grid.resume_finished(Path(args.run))
         gg.require_unseen_goals(training.spec)
-        out = prepare_out_dir(Path(args.out or "runs/generalize-grid"))
+        prepare_out_dir(out)
     else:
         config = build_config(GridConfig, config_path(args.config), args)
         gg.require_unseen_goals(config.resolve_maze())
-        out = prepare_out_dir(Path(args.out or "runs/generalize-grid"))  # before any training
-        training = train_grid.start(config, out / "train")
+        trained = out / "train"
+        if trained.is_dir() and any(trained.iterdir()) and not args.overwrite:
+            raise ConfigError(
+                f"--out {str(out)!r} holds a trained run; adapt it with --run {trained}, "
+                "replace it with --overwrite, or choose another --out"
+            )
+        prepare_out_dir(out)  # before any training
+        training = train_grid.start(config, trained, overwrite=args.overwrite)
         summary = train_grid.run(training, out / "train", progress=not args.no_progress)
         write_artifacts(training, summary, out / "train")
     result = gg.run_protocol(training, gen, out)
@@ -331,6 +343,11 @@ def add_generalize_commands(sub: argparse._SubParsersAction) -> None:
     ggrid.add_argument("--config", help="shipped config name or TOML file (when training)")
     ggrid.add_argument("--out", help="output directory (default: runs/generalize-grid)")
     ggrid.add_argument("--no-progress", action="store_true", help="no progress bar")
+    ggrid.add_argument(
+        "--overwrite",
+        action="store_true",
+        help="replace the result (and, when training, the trained run) already in --out",
+    )
     add_config_args(ggrid, GeneralizeConfig, from_file=False)
     add_config_args(ggrid, GridConfig)
     ggrid.set_defaults(func=cmd_generalize_grid)
@@ -340,7 +357,19 @@ def add_generalize_commands(sub: argparse._SubParsersAction) -> None:
             gen_worlds, name, f"adapt a trained {world} run to its held-out goals"
         )
         gneural.add_argument("--run", metavar="DIR", required=True, help="a finished run")
-        gneural.add_argument("--out", help="output directory (default: RUN/generalize)")
+        gneural.add_argument(
+            "--out", help="output directory (default: RUN/generalize, RUN/transfer)"
+        )
+        gneural.add_argument(
+            "--resume",
+            action="store_true",
+            help="go on with an interrupted adaptation in --out (same options): the held-out "
+            "goals it has not finished; a finished one is shown as it is",
+        )
+        gneural.add_argument(
+            "--overwrite", action="store_true", help="replace a result already in --out"
+        )
+        gneural.add_argument("--no-progress", action="store_true", help="no progress bar")
         add_config_args(gneural, AdaptConfig, from_file=False)
         gneural.set_defaults(func=cmd_generalize_neural)
 

@@ -7,18 +7,28 @@ code adapts a hierarchy (master, worker and posterior all keep learning) and the
 The master's equipartition keeps the training's recent decisions (``adapt_keep_assignment``):
 it balances the training goals over the codes, and a lone new goal cannot be balanced against
 itself.
+
+Every held-out goal starts from the checkpoint (its RNGs included), so the goals do not depend
+on one another: each finished goal is written to ``generalization.partial.json`` as it ends, and
+an interrupted adaptation resumes with the goals left, giving the numbers of an uninterrupted
+one. A finished result is never replaced without ``overwrite``.
 """
 
 from __future__ import annotations
 
+import dataclasses
 from pathlib import Path
 
 import numpy as np
+from tqdm import tqdm
 
+from experiments.config import ConfigError
 from experiments.evaluate_neural import evaluation
-from experiments.rundir import prepare_out_dir, write_json
+from experiments.rundir import prepare_out_dir, read_json, write_json
 from experiments.settings import AdaptConfig
 from experiments.train_neural import load_run
+
+RESULT, PARTIAL, TRANSFER = "generalization.json", "generalization.partial.json", "transfer.json"
 
 
 def adapt(training, goals: list, config: AdaptConfig) -> list[tuple[int, float]]:
@@ -62,11 +72,49 @@ def adapt_to_goal(run_dir: Path, goal, config: AdaptConfig) -> dict:
     }
 
 
-def transfer(run_dir: Path, config: AdaptConfig, out: Path | None = None) -> dict:
+def claimed(out: Path, name: str, config: AdaptConfig, resume: bool, overwrite: bool):
+    """What ``out/name`` already holds for this adaptation: None where it is to be written
+    afresh, else the stored result (or partial result) to go on from. A stored one is refused
+    unless ``resume`` (with the same options) or ``overwrite`` says what to do with it."""
+    path = out / name
+    if overwrite or not path.is_file():
+        return None
+    if not resume:
+        partial = name == PARTIAL
+        raise ConfigError(
+            f"{str(path)!r} holds "
+            + ("an interrupted adaptation; continue it with --resume" if partial else "a result")
+            + ", replace it with --overwrite, or choose another --out"
+        )
+    stored = read_json(path)
+    options = dataclasses.asdict(config)
+    if stored.get("adapt") != options:
+        changed = sorted(k for k in options if (stored.get("adapt") or {}).get(k) != options[k])
+        raise ConfigError(
+            f"{str(path)!r} was adapted with other options ({', '.join(changed)}); resume with "
+            "the same ones, or start again with --overwrite"
+        )
+    return stored
+
+
+def transfer(
+    run_dir: Path,
+    config: AdaptConfig,
+    out: Path | None = None,
+    resume: bool = False,
+    overwrite: bool = False,
+) -> dict:
     """The trained run under changed physics: success before and while re-learning the
-    training goals, and the steps until it is back at its own final success rate."""
+    training goals, and the steps until it is back at its own final success rate. One
+    adaptation: ``resume`` returns a finished one, an interrupted one starts again."""
     run_dir = Path(run_dir)
+    out = Path(out) if out else run_dir / "transfer"
+    if (stored := claimed(out, TRANSFER, config, resume, overwrite)) is not None:
+        return stored
     before = load_run(run_dir)
+    prepare_out_dir(out)
+    if overwrite:
+        (out / TRANSFER).unlink(missing_ok=True)
     reference = float(np.mean([ep.success for ep in evaluation(before)]))
     physics = {
         "mass_scale": config.mass_scale,
@@ -86,10 +134,10 @@ def transfer(run_dir: Path, config: AdaptConfig, out: Path | None = None) -> dic
         "final_success": curve[-1][1],
         "steps_to_recover": recovered[0] if recovered else None,
         "adapt_steps": config.adapt_steps,
+        "adapt": dataclasses.asdict(config),
         "curve": curve,
     }
-    out = prepare_out_dir(Path(out) if out else run_dir / "transfer")
-    write_json(out / "transfer.json", result)
+    write_json(out / TRANSFER, result)
     return result
 
 
@@ -103,23 +151,55 @@ def format_transfer(result: dict) -> str:
     )
 
 
-def run(run_dir: Path, config: AdaptConfig, out: Path | None = None) -> dict:
-    """Adapt to every held-out goal of the run's world; writes ``generalization.json``."""
+def run(
+    run_dir: Path,
+    config: AdaptConfig,
+    out: Path | None = None,
+    resume: bool = False,
+    overwrite: bool = False,
+    progress: bool = False,
+) -> dict:
+    """Adapt to every held-out goal of the run's world; writes ``generalization.json``.
+    ``resume``: a finished result is returned as it is, an interrupted one goes on with the
+    goals it has not finished (see the module's docstring)."""
     run_dir = Path(run_dir)
+    out = Path(out) if out else run_dir / "generalize"
+    if (finished := claimed(out, RESULT, config, resume, overwrite)) is not None:
+        return finished
+    partial = claimed(out, PARTIAL, config, resume, overwrite)
     trained = load_run(run_dir)
     goals = trained.eval_env.unwrapped.heldout_goals
-    per_goal = [adapt_to_goal(run_dir, g, config) for g in goals]
     result = {
         "run": str(run_dir),
         "method": trained.config.method,
         "adapt_steps": config.adapt_steps,
-        "heldout_goals": [g["goal"] for g in per_goal],
-        "zero_shot_success": float(np.mean([g["zero_shot_success"] for g in per_goal])),
-        "final_success": float(np.mean([g["final_success"] for g in per_goal])),
-        "per_goal": per_goal,
+        "adapt": dataclasses.asdict(config),
+        "heldout_goals": [trained.eval_env.unwrapped.goal_name(g) for g in goals],
     }
-    out = prepare_out_dir(Path(out) if out else run_dir / "generalize")
-    write_json(out / "generalization.json", result)
+    per_goal = [] if partial is None else partial["per_goal"]
+    if [g["goal"] for g in per_goal] != result["heldout_goals"][: len(per_goal)]:
+        raise ConfigError(
+            f"{str(out / PARTIAL)!r} holds other goals than the run's held-out ones; start "
+            "again with --overwrite"
+        )
+    prepare_out_dir(out)
+    if overwrite:  # the old result goes only once the new adaptation can start
+        for name in (RESULT, PARTIAL):
+            (out / name).unlink(missing_ok=True)
+    bar = tqdm(total=len(goals), initial=len(per_goal), desc="held-out goals", disable=not progress)
+    with bar:
+        for goal in goals[len(per_goal) :]:
+            per_goal.append(adapt_to_goal(run_dir, goal, config))
+            write_json(out / PARTIAL, {**result, "per_goal": per_goal})
+            bar.set_postfix(final=f"{per_goal[-1]['final_success']:.2f}")
+            bar.update()
+    result.update(
+        zero_shot_success=float(np.mean([g["zero_shot_success"] for g in per_goal])),
+        final_success=float(np.mean([g["final_success"] for g in per_goal])),
+        per_goal=per_goal,
+    )
+    write_json(out / RESULT, result)
+    (out / PARTIAL).unlink()
     return result
 
 

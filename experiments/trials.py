@@ -80,7 +80,7 @@ def neural_trial(job: dict, report=None) -> dict:
             # a study started before the option (resumed) adapts with its default
             adapt_keep_assignment=job.get("adapt_keep_assignment", KEEP_ASSIGNMENT),
         )
-        result = generalize_neural.run(run_dir, adapt)
+        result = generalize_neural.run(run_dir, adapt, resume=True)  # a retried trial goes on
         summary["heldout_zero_shot"] = result["zero_shot_success"]
         summary["heldout_after_adapt"] = result["final_success"]
     else:

@@ -47,6 +47,15 @@ def files(tmp_path_factory, arena_run):
     ):
         os.system(f"cp -r {arena_run} {d / name}")
         (d / name / "checkpoint" / part).write_bytes(damage)
+    os.system(f"cp -r {arena_run} {d / 'arena'}")
+    for name, result in (
+        ("gen-done", "generalization.json"),
+        ("gen-partial", "generalization.partial.json"),
+    ):
+        (d / name).mkdir()
+        (d / name / result).write_text('{"adapt": {"adapt_steps": 5}, "per_goal": []}\n')
+    (d / "gen-trained" / "train").mkdir(parents=True)
+    (d / "gen-trained" / "train" / "manifest.json").write_text("{}")
     (d / "own-folder").mkdir()
     (d / "own-folder" / "notes.txt").write_text("mine")
     (d / "plainfile").write_text("x")
@@ -153,6 +162,26 @@ ROWS = [
     ),
     (["generalize", "point-arena"], ["--run", "{d}/run"], 2, "grid run"),
     (["generalize", "grid"], ["--maze", "{d}/no-unseen.txt", "--out", "{d}/g"], 2, "no unseen"),
+    (["generalize", "grid"], ["--run", "{d}/run", "--out", "{d}/gen-done"], 2, "holds a result"),
+    (
+        ["generalize", "grid", "--maze", "{maze}", "--codes", "2", "--no-progress"],
+        ["--out", "{d}/gen-trained"],
+        2,
+        "holds a trained run; adapt it with --run",
+    ),
+    (["generalize", "point-arena"], ["--run", "{d}/arena", "--out", "{d}/gen-done"], 2, "result"),
+    (
+        ["generalize", "point-arena", "--run", "{d}/arena"],
+        ["--out", "{d}/gen-partial"],
+        2,
+        "interrupted adaptation; continue it with --resume",
+    ),
+    (
+        ["generalize", "point-arena", "--run", "{d}/arena"],
+        ["--out", "{d}/gen-partial", "--resume"],
+        2,
+        "other options (adapt_eval_every, adapt_keep_assignment",
+    ),
     (["sweep"], ["no_such_config"], 2, "unknown config"),
     (["sweep"], ["point_arena_4goals", "--methods", "magic"], 2, "invalid choice"),
     (["reproduce"], ["--mazes", "nowhere"], 2, "unknown maze"),

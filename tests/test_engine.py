@@ -216,7 +216,8 @@ def test_a_neural_sweep_adapts_every_trial_with_the_protocol_it_was_given(
 
     seen = []
 
-    def adapted(run_dir, config):
+    def adapted(run_dir, config, resume):
+        assert resume  # a retried trial keeps the goals it has adapted to
         seen.append((config.adapt_steps, config.adapt_keep_assignment))
         return {"zero_shot_success": 0.25, "final_success": 0.75}
 

@@ -219,6 +219,56 @@ def test_heldout_adaptation_writes_a_curve_per_heldout_goal(arena_run, tmp_path)
         assert [t for t, _ in goal["curve"]] == [0, 100, 200]
 
 
+def test_an_interrupted_heldout_adaptation_resumes_to_the_uninterrupted_result(
+    arena_run, tmp_path, monkeypatch
+):
+    """Each held-out goal adapts a fresh copy of the checkpoint, so the goals finished before
+    an interruption are kept and ``--resume`` adapts only the others: the same result."""
+    from experiments import generalize_neural
+
+    argv = ["generalize", "point-arena", "--run", str(arena_run), "--no-progress"]
+    argv += ["--adapt-steps", "100", "--adapt-eval-every", "50"]
+    assert main([*argv, "--out", str(tmp_path / "whole")]) == 0
+    whole = json.loads((tmp_path / "whole" / "generalization.json").read_text())
+
+    adapt_to_goal, calls = generalize_neural.adapt_to_goal, []
+
+    def interrupted(*args):
+        if len(calls) == 2:
+            raise KeyboardInterrupt
+        calls.append(args)
+        return adapt_to_goal(*args)
+
+    out = tmp_path / "split"
+    monkeypatch.setattr(generalize_neural, "adapt_to_goal", interrupted)
+    assert main([*argv, "--out", str(out)]) == 130
+    partial = json.loads((out / "generalization.partial.json").read_text())
+    assert not (out / "generalization.json").exists() and len(partial["per_goal"]) == 2
+    monkeypatch.setattr(generalize_neural, "adapt_to_goal", adapt_to_goal)
+    refused = main([*argv, "--out", str(out)])  # neither --resume nor --overwrite
+    assert refused == 2 and not (out / "generalization.json").exists()
+    assert main([*argv, "--out", str(out), "--adapt-steps", "50", "--resume"]) == 2  # other options
+    assert main([*argv, "--out", str(out), "--resume"]) == 0
+    assert json.loads((out / "generalization.json").read_text()) == whole
+    assert not (out / "generalization.partial.json").exists()
+
+
+def test_a_finished_adaptation_is_replaced_only_with_overwrite(arena_run, tmp_path, capsys):
+    out = tmp_path / "gen"
+    argv = ["generalize", "point-arena", "--run", str(arena_run), "--out", str(out)]
+    argv += ["--adapt-steps", "50", "--adapt-eval-every", "50", "--no-progress"]
+    assert main(argv) == 0
+    written = (out / "generalization.json").read_text()
+    capsys.readouterr()
+    assert main([*argv, "--adapt-steps", "100"]) == 2
+    assert "holds a result, replace it with --overwrite" in capsys.readouterr().err
+    assert (out / "generalization.json").read_text() == written
+    assert main([*argv, "--resume"]) == 0  # finished: shown as it is, nothing adapted again
+    assert (out / "generalization.json").read_text() == written
+    assert main([*argv, "--adapt-steps", "100", "--overwrite"]) == 0
+    assert json.loads((out / "generalization.json").read_text())["adapt_steps"] == 100
+
+
 def test_a_balanced_window_groups_a_point_mazes_noisy_goals_by_its_training_goals():
     """PointMaze draws every goal with noise, so no two decisions' goals are equal: the run
     gives its master the training goals, and the balanced window holds each one's newest
