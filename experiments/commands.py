@@ -113,7 +113,13 @@ def cmd_generalize_neural(args: argparse.Namespace) -> None:
     if config.physics_changed:
         print(gn.format_transfer(gn.transfer(run, config, args.out, **where)))
     else:
-        result = gn.run(run, config, args.out, progress=not args.no_progress, **where)
+        try:
+            result = gn.run(run, config, args.out, progress=not args.no_progress, **where)
+        except KeyboardInterrupt:
+            raise Interrupted(
+                "interrupted; the held-out goals finished are kept: run the same command with "
+                "--resume to adapt the others"
+            ) from None
         print(gn.format_table(result))
 
 
@@ -358,7 +364,8 @@ def add_generalize_commands(sub: argparse._SubParsersAction) -> None:
         )
         gneural.add_argument("--run", metavar="DIR", required=True, help="a finished run")
         gneural.add_argument(
-            "--out", help="output directory (default: RUN/generalize, RUN/transfer)"
+            "--out",
+            help="output directory (default: RUN/generalize; RUN/transfer for a physics change)",
         )
         gneural.add_argument(
             "--resume",

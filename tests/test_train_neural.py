@@ -220,7 +220,7 @@ def test_heldout_adaptation_writes_a_curve_per_heldout_goal(arena_run, tmp_path)
 
 
 def test_an_interrupted_heldout_adaptation_resumes_to_the_uninterrupted_result(
-    arena_run, tmp_path, monkeypatch
+    arena_run, tmp_path, monkeypatch, capsys
 ):
     """Each held-out goal adapts a fresh copy of the checkpoint, so the goals finished before
     an interruption are kept and ``--resume`` adapts only the others: the same result."""
@@ -241,7 +241,9 @@ def test_an_interrupted_heldout_adaptation_resumes_to_the_uninterrupted_result(
 
     out = tmp_path / "split"
     monkeypatch.setattr(generalize_neural, "adapt_to_goal", interrupted)
+    capsys.readouterr()
     assert main([*argv, "--out", str(out)]) == 130
+    assert "run the same command with --resume" in capsys.readouterr().err
     partial = json.loads((out / "generalization.partial.json").read_text())
     assert not (out / "generalization.json").exists() and len(partial["per_goal"]) == 2
     monkeypatch.setattr(generalize_neural, "adapt_to_goal", adapt_to_goal)
