@@ -16,7 +16,7 @@ one. A finished result is never replaced without ``overwrite``.
 
 from __future__ import annotations
 
-import dataclasses
+from dataclasses import asdict
 from pathlib import Path
 
 import numpy as np
@@ -24,9 +24,9 @@ from tqdm import tqdm
 
 from experiments.config import ConfigError
 from experiments.evaluate_neural import evaluation
-from experiments.rundir import prepare_out_dir, read_json, write_json
+from experiments.rundir import prepare_out_dir, read_config, read_json, write_json
 from experiments.settings import AdaptConfig
-from experiments.train_neural import load_run
+from experiments.train_neural import KIND, load_run
 
 RESULT, PARTIAL, TRANSFER = "generalization.json", "generalization.partial.json", "transfer.json"
 
@@ -72,10 +72,17 @@ def adapt_to_goal(run_dir: Path, goal, config: AdaptConfig) -> dict:
     }
 
 
-def claimed(out: Path, name: str, config: AdaptConfig, resume: bool, overwrite: bool):
+def identity(run_dir: Path, config: AdaptConfig) -> dict:
+    """What a stored adaptation must share with this one to be resumed: the trained run's
+    configuration and the adaptation's options."""
+    return {"trained_config": read_config(run_dir, KIND), "adapt": asdict(config)}
+
+
+def claimed(out: Path, name: str, same: dict, resume: bool, overwrite: bool):
     """What ``out/name`` already holds for this adaptation: None where it is to be written
     afresh, else the stored result (or partial result) to go on from. A stored one is refused
-    unless ``resume`` (with the same options) or ``overwrite`` says what to do with it."""
+    unless ``resume`` (of the same run with the same options, ``same``: :func:`identity`) or
+    ``overwrite`` says what to do with it."""
     path = out / name
     if overwrite or not path.is_file():
         return None
@@ -87,7 +94,12 @@ def claimed(out: Path, name: str, config: AdaptConfig, resume: bool, overwrite: 
             + ", replace it with --overwrite, or choose another --out"
         )
     stored = read_json(path)
-    options = dataclasses.asdict(config)
+    if stored.get("trained_config") != same["trained_config"]:
+        raise ConfigError(
+            f"{str(path)!r} adapted another trained run; resume it with its own --run, or start "
+            "again with --overwrite"
+        )
+    options = same["adapt"]
     if stored.get("adapt") != options:
         changed = sorted(k for k in options if (stored.get("adapt") or {}).get(k) != options[k])
         raise ConfigError(
@@ -109,7 +121,8 @@ def transfer(
     adaptation: ``resume`` returns a finished one, an interrupted one starts again."""
     run_dir = Path(run_dir)
     out = Path(out) if out else run_dir / "transfer"
-    if (stored := claimed(out, TRANSFER, config, resume, overwrite)) is not None:
+    same = identity(run_dir, config)
+    if (stored := claimed(out, TRANSFER, same, resume, overwrite)) is not None:
         return stored
     before = load_run(run_dir)
     prepare_out_dir(out)
@@ -134,7 +147,7 @@ def transfer(
         "final_success": curve[-1][1],
         "steps_to_recover": recovered[0] if recovered else None,
         "adapt_steps": config.adapt_steps,
-        "adapt": dataclasses.asdict(config),
+        **same,
         "curve": curve,
     }
     write_json(out / TRANSFER, result)
@@ -164,16 +177,17 @@ def run(
     goals it has not finished (see the module's docstring)."""
     run_dir = Path(run_dir)
     out = Path(out) if out else run_dir / "generalize"
-    if (finished := claimed(out, RESULT, config, resume, overwrite)) is not None:
+    same = identity(run_dir, config)
+    if (finished := claimed(out, RESULT, same, resume, overwrite)) is not None:
         return finished
-    partial = claimed(out, PARTIAL, config, resume, overwrite)
+    partial = claimed(out, PARTIAL, same, resume, overwrite)
     trained = load_run(run_dir)
     goals = trained.eval_env.unwrapped.heldout_goals
     result = {
         "run": str(run_dir),
         "method": trained.config.method,
         "adapt_steps": config.adapt_steps,
-        "adapt": dataclasses.asdict(config),
+        **same,
         "heldout_goals": [trained.eval_env.unwrapped.goal_name(g) for g in goals],
     }
     per_goal = [] if partial is None else partial["per_goal"]

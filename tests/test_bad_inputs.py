@@ -1,6 +1,7 @@
 """The CLI against a table of bad inputs: every row exits with its code, one line on stderr
 naming the field or file, no traceback, and leaves the directory it was given unchanged."""
 
+import json
 import os
 from pathlib import Path
 
@@ -48,12 +49,14 @@ def files(tmp_path_factory, arena_run):
         os.system(f"cp -r {arena_run} {d / name}")
         (d / name / "checkpoint" / part).write_bytes(damage)
     os.system(f"cp -r {arena_run} {d / 'arena'}")
+    trained = json.loads((d / "arena" / "config.json").read_text())
+    stored = json.dumps({"trained_config": trained, "adapt": {"adapt_steps": 5}, "per_goal": []})
     for name, result in (
         ("gen-done", "generalization.json"),
         ("gen-partial", "generalization.partial.json"),
     ):
         (d / name).mkdir()
-        (d / name / result).write_text('{"adapt": {"adapt_steps": 5}, "per_goal": []}\n')
+        (d / name / result).write_text(stored)
     (d / "gen-trained" / "train").mkdir(parents=True)
     (d / "gen-trained" / "train" / "manifest.json").write_text("{}")
     (d / "own-folder").mkdir()

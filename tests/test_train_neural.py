@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import shutil
 
 import numpy as np
 import pytest
@@ -250,6 +251,12 @@ def test_an_interrupted_heldout_adaptation_resumes_to_the_uninterrupted_result(
     refused = main([*argv, "--out", str(out)])  # neither --resume nor --overwrite
     assert refused == 2 and not (out / "generalization.json").exists()
     assert main([*argv, "--out", str(out), "--adapt-steps", "50", "--resume"]) == 2  # other options
+    other = tmp_path / "other-run"  # the same run elsewhere, trained on one seed more
+    shutil.copytree(arena_run, other)
+    config = json.loads((other / "config.json").read_text())
+    (other / "config.json").write_text(json.dumps({**config, "seed": config["seed"] + 1}))
+    moved = [a if a != str(arena_run) else str(other) for a in argv]
+    assert main([*moved, "--out", str(out), "--resume"]) == 2  # another trained run
     assert main([*argv, "--out", str(out), "--resume"]) == 0
     assert json.loads((out / "generalization.json").read_text()) == whole
     assert not (out / "generalization.partial.json").exists()
