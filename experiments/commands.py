@@ -450,6 +450,7 @@ def add_study_commands(sub: argparse._SubParsersAction) -> None:
         cmp.add_argument(
             f"--more-{s}",
             nargs="+",
+            action="extend",  # given twice, both count: a repeated flag never drops a file
             default=[],
             metavar="FILE.json",
             help=f"further seeds of {s.upper()}'s config (ihrl sweep --first-seed), merged with "

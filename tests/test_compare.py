@@ -90,3 +90,17 @@ def test_compare_merges_a_study_with_its_added_seeds_and_refuses_a_seed_twice(tm
     refused(["compare", first, flat, "--more-a", first], f"seed 0 of ihrl is in both {first!r}")
     refused(["compare", first, flat, "--more-a", flat], "has no method 'ihrl'")
     refused([*argv, "--method-b", "flat_her", "--results", added], "would overwrite an input")
+
+
+def test_more_files_given_with_the_flag_repeated_all_count(tmp_path):
+    """``--more-b X --more-b Y`` merges both (argparse's plain store kept only Y)."""
+    first = sweep_file(tmp_path / "a.json", {"ihrl": [60000]})
+    flat = sweep_file(tmp_path / "b.json", {"flat_her": [50000]})
+    more = [
+        sweep_file(tmp_path / f"b{s}.json", {"flat_her": [70000]}, first_seed=s) for s in (1, 2)
+    ]
+    out = tmp_path / "r.json"
+    argv = ["compare", first, flat, "--more-b", more[0], "--more-b", more[1]]
+    assert main([*argv, "--results", str(out)]) == 0
+    result = json.loads(out.read_text())
+    assert result["b"]["seeds"] == 3 and result["b"]["more_files"] == more

@@ -24,7 +24,12 @@ cmp sweep_point_maze_pinwheel_keep_code sweep_point_maze_pinwheel pinwheel_10see
 cmp sweep_point_maze_uneven_arms_keep_code sweep_point_maze_uneven_arms_flat5 uneven_arms_10seeds \
   --more-a "$r/sweep_point_maze_uneven_arms_keep_code_seeds5_9.json" \
   --more-b "$r/sweep_point_maze_uneven_arms_flat_seeds5_9.json"
-# The plus maze's seeds 5-9, both methods on this code: flat's committed seeds 0-4 came from an
-# older code (its seed 0 reaches 0.9 exploring at 40k there, at 30k on this code), so they do
-# not merge with these (docs/neural.md, "The plus maze's seeds 5-9")
+# The plus maze's seeds 5-9, both methods on this code; then ten seeds a side on this code:
+# flat's committed seeds 0-4 came from an older code (its seed 0 reaches 0.9 exploring at 40k
+# there, at 30k here), so flat's seeds 0-4 were re-run (seed 0 as the check, 1-4 beside it);
+# the hierarchy's committed seeds are this code's (its seed 0 re-run is identical)
 cmp sweep_point_maze_plus_keep_code_seeds5_9 sweep_point_maze_plus_flat_seeds5_9 plus_seeds5_9
+cmp sweep_point_maze_plus_keep_code sweep_point_maze_plus_flat_seed0_check plus_10seeds \
+  --more-a "$r/sweep_point_maze_plus_keep_code_seeds5_9.json" \
+  --more-b "$r/sweep_point_maze_plus_flat_seeds1_4.json" \
+  --more-b "$r/sweep_point_maze_plus_flat_seeds5_9.json"
