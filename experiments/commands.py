@@ -14,6 +14,7 @@ from experiments.rundir import (
     format_summary,
     prepare_out_dir,
     read_config,
+    refuse_replacing,
 )
 from experiments.settings import (
     AdaptConfig,
@@ -193,10 +194,7 @@ def cmd_generalize_grid(args: argparse.Namespace) -> None:
     gen = build_config(GeneralizeConfig, None, args)
     out = Path(args.out or "runs/generalize-grid")
     if (out / "generalization.json").is_file() and not args.overwrite:
-        raise ConfigError(
-            f"{str(out / 'generalization.json')!r} holds a result; replace it with --overwrite, "
-            "or choose another --out"
-        )
+        refuse_replacing(out / "generalization.json", "a result")
     if args.run:
         refuse_training_options(args)
         training = train_grid.resume_finished(Path(args.run))
@@ -213,8 +211,8 @@ def cmd_generalize_grid(args: argparse.Namespace) -> None:
             )
         prepare_out_dir(out)  # before any training
         training = train_grid.start(config, trained, overwrite=args.overwrite)
-        summary = train_grid.run(training, out / "train", progress=not args.no_progress)
-        write_artifacts(training, summary, out / "train")
+        summary = train_grid.run(training, trained, progress=not args.no_progress)
+        write_artifacts(training, summary, trained)
     result = gg.run_protocol(training, gen, out)
     print(gg.format_table(result))
     print(f"written {out / 'generalization.json'}")

@@ -24,7 +24,13 @@ from tqdm import tqdm
 
 from experiments.config import ConfigError
 from experiments.evaluate_neural import evaluation
-from experiments.rundir import prepare_out_dir, read_config, read_json, write_json
+from experiments.rundir import (
+    prepare_out_dir,
+    read_config,
+    read_json,
+    refuse_replacing,
+    write_json,
+)
 from experiments.settings import AdaptConfig
 from experiments.train_neural import KIND, load_run
 
@@ -88,10 +94,8 @@ def claimed(out: Path, name: str, same: dict, resume: bool, overwrite: bool):
         return None
     if not resume:
         partial = name == PARTIAL
-        raise ConfigError(
-            f"{str(path)!r} holds "
-            + ("an interrupted adaptation; continue it with --resume" if partial else "a result")
-            + ", replace it with --overwrite, or choose another --out"
+        refuse_replacing(
+            path, "an interrupted adaptation; continue it with --resume" if partial else "a result"
         )
     stored = read_json(path)
     if stored.get("trained_config") != same["trained_config"]:

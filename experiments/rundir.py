@@ -153,6 +153,14 @@ def check_fresh_out(out: Path, overwrite: bool = False) -> None:
         )
 
 
+def refuse_replacing(path: Path, what: str) -> None:
+    """An output file a command would replace (a finished result, an interrupted one) is an
+    error that says how to keep it: the rule of :func:`check_fresh_out` for single files."""
+    raise ConfigError(
+        f"{str(path)!r} holds {what}, replace it with --overwrite, or choose another --out"
+    )
+
+
 def begin_run(out: Path, config, kind: str, overwrite: bool = False) -> None:
     """A fresh run directory holding the manifest and the resolved config (called after
     validation): locked, then cleared if ``overwrite`` allows it, then written."""
