@@ -16,11 +16,8 @@ cmp sweep_point_maze_pinwheel_keep_code sweep_point_maze_pinwheel pinwheel
 cmp sweep_point_maze_fork_keep_code sweep_point_maze_fork fork
 cmp sweep_point_maze_uneven_arms_keep_code sweep_point_maze_uneven_arms_flat5 uneven_arms
 cmp sweep_point_arena_120k_ihrl sweep_point_arena_120k_flat arena_120k
-# The pinwheel and the uneven arms with ten seeds a side: the 5-seed studies above and their
-# seeds 5-9 (ihrl sweep --first-seed 5), each side read as one set of seeds
-cmp sweep_point_maze_pinwheel_keep_code sweep_point_maze_pinwheel pinwheel_10seeds \
-  --more-a "$r/sweep_point_maze_pinwheel_keep_code_seeds5_9.json" \
-  --more-b "$r/sweep_point_maze_pinwheel_flat_seeds5_9.json"
+# The uneven arms with ten seeds a side: the 5-seed studies above and their seeds 5-9 (ihrl
+# sweep --first-seed 5), each side read as one set of seeds
 cmp sweep_point_maze_uneven_arms_keep_code sweep_point_maze_uneven_arms_flat5 uneven_arms_10seeds \
   --more-a "$r/sweep_point_maze_uneven_arms_keep_code_seeds5_9.json" \
   --more-b "$r/sweep_point_maze_uneven_arms_flat_seeds5_9.json"
@@ -33,3 +30,12 @@ cmp sweep_point_maze_plus_keep_code sweep_point_maze_plus_flat_seed0_check plus_
   --more-a "$r/sweep_point_maze_plus_keep_code_seeds5_9.json" \
   --more-b "$r/sweep_point_maze_plus_flat_seeds1_4.json" \
   --more-b "$r/sweep_point_maze_plus_flat_seeds5_9.json"
+# The pinwheel on this code (session 18): flat's committed seeds 0-4 came from an older code
+# (its seed 0 reaches 0.9 exploring at 55k there, at 70k here), so flat's seeds 0-4 were re-run
+# (seed 0 as the check, 1-4 after it); five seeds a side, then ten
+cmp sweep_point_maze_pinwheel_keep_code sweep_point_maze_pinwheel_flat_seed0_check pinwheel_one_code \
+  --more-b "$r/sweep_point_maze_pinwheel_flat_seeds1_4.json"
+cmp sweep_point_maze_pinwheel_keep_code sweep_point_maze_pinwheel_flat_seed0_check pinwheel_10seeds \
+  --more-a "$r/sweep_point_maze_pinwheel_keep_code_seeds5_9.json" \
+  --more-b "$r/sweep_point_maze_pinwheel_flat_seeds1_4.json" \
+  --more-b "$r/sweep_point_maze_pinwheel_flat_seeds5_9.json"
