@@ -198,7 +198,7 @@ def test_save_then_load_gives_identical_actions_and_codes(tmp_path):
         (["point-maze", "--algo", "dqn"], "does not fit"),
         (["point-arena", "--codes", "0"], "codes must be >= 1"),
         (["point-arena", "--posterior-arch", "lstm"], "--posterior-arch"),
-        (["point-arena", "--steps", "1500"], "multiple of eval_every"),
+        (["point-arena", "--steps", "1500"], "multiple of eval_every (6000): use --steps 6000"),
     ],
 )
 def test_bad_input_is_one_line_exit_2_and_writes_nothing(tmp_path, refused, argv, message):
