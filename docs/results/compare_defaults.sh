@@ -21,19 +21,20 @@ cmp sweep_point_arena_120k_ihrl sweep_point_arena_120k_flat arena_120k
 cmp sweep_point_maze_uneven_arms_keep_code sweep_point_maze_uneven_arms_flat5 uneven_arms_10seeds \
   --more-a "$r/sweep_point_maze_uneven_arms_keep_code_seeds5_9.json" \
   --more-b "$r/sweep_point_maze_uneven_arms_flat_seeds5_9.json"
-# The plus maze's seeds 5-9, both methods on this code; then ten seeds a side on this code:
-# flat's committed seeds 0-4 came from an older code (its seed 0 reaches 0.9 exploring at 40k
-# there, at 30k here), so flat's seeds 0-4 were re-run (seed 0 as the check, 1-4 beside it);
-# the hierarchy's committed seeds are this code's (its seed 0 re-run is identical)
+# The plus maze's seeds 5-9, both methods side by side; then ten seeds a side: flat's committed
+# seeds 0-4 (2026-12-15) do not come out again on later machines, with this code or theirs (its
+# seed 0 reaches 0.9 exploring at 40k there, at 30k here), so flat's seeds 0-4 were re-run
+# (seed 0 as the check, 1-4 beside it); the hierarchy's committed seeds come out again (its
+# seed 0 re-run is identical)
 cmp sweep_point_maze_plus_keep_code_seeds5_9 sweep_point_maze_plus_flat_seeds5_9 plus_seeds5_9
 cmp sweep_point_maze_plus_keep_code sweep_point_maze_plus_flat_seed0_check plus_10seeds \
   --more-a "$r/sweep_point_maze_plus_keep_code_seeds5_9.json" \
   --more-b "$r/sweep_point_maze_plus_flat_seeds1_4.json" \
   --more-b "$r/sweep_point_maze_plus_flat_seeds5_9.json"
-# The pinwheel on this code (session 18): flat's committed seeds 0-4 came from an older code
-# (its seed 0 reaches 0.9 exploring at 55k there, at 70k here), so flat's seeds 0-4 were re-run
-# (seed 0 as the check, 1-4 after it); five seeds a side, then ten
-cmp sweep_point_maze_pinwheel_keep_code sweep_point_maze_pinwheel_flat_seed0_check pinwheel_one_code \
+# The pinwheel re-run (session 18): flat's committed seeds 0-4 (2026-12-15) do not come out
+# again either (seed 0: 0.9 exploring at 55k there, at 70k here, with this code or theirs), so
+# flat's seeds 0-4 were re-run (seed 0 as the check, 1-4 after it); five seeds a side, then ten
+cmp sweep_point_maze_pinwheel_keep_code sweep_point_maze_pinwheel_flat_seed0_check pinwheel_rerun \
   --more-b "$r/sweep_point_maze_pinwheel_flat_seeds1_4.json"
 cmp sweep_point_maze_pinwheel_keep_code sweep_point_maze_pinwheel_flat_seed0_check pinwheel_10seeds \
   --more-a "$r/sweep_point_maze_pinwheel_keep_code_seeds5_9.json" \
