@@ -22,10 +22,10 @@ cmp sweep_point_maze_uneven_arms_keep_code sweep_point_maze_uneven_arms_flat5 un
   --more-a "$r/sweep_point_maze_uneven_arms_keep_code_seeds5_9.json" \
   --more-b "$r/sweep_point_maze_uneven_arms_flat_seeds5_9.json"
 # The plus maze's seeds 5-9, both methods side by side; then ten seeds a side: flat's committed
-# seeds 0-4 (2026-12-15) do not come out again on later machines, with this code or theirs (its
-# seed 0 reaches 0.9 exploring at 40k there, at 30k here), so flat's seeds 0-4 were re-run
-# (seed 0 as the check, 1-4 beside it); the hierarchy's committed seeds come out again (its
-# seed 0 re-run is identical)
+# seeds 0-4 (2026-12-15) do not come out again on later machines, with this code or that day's
+# 604e28d (its seed 0 reaches 0.9 exploring at 40k there, at 30k here), so flat's seeds 0-4
+# were re-run (seed 0 as the check, 1-4 beside it); the hierarchy's committed seeds come out
+# again (its seed 0 re-run is identical)
 cmp sweep_point_maze_plus_keep_code_seeds5_9 sweep_point_maze_plus_flat_seeds5_9 plus_seeds5_9
 cmp sweep_point_maze_plus_keep_code sweep_point_maze_plus_flat_seed0_check plus_10seeds \
   --more-a "$r/sweep_point_maze_plus_keep_code_seeds5_9.json" \
