@@ -278,10 +278,10 @@ class NeuralConfig(NeuralParams):
     def validate(self) -> None:
         check_snippet_alignment(self)
         if self.steps % self.eval_every:
-            up = -(-self.steps // self.eval_every) * self.eval_every
+            next_multiple = -(-self.steps // self.eval_every) * self.eval_every
             raise ConfigError(
                 f"steps ({self.steps}) must be a multiple of eval_every ({self.eval_every}): "
-                f"use --steps {up}, or an --eval-every that divides {self.steps}"
+                f"use --steps {next_multiple}, or an --eval-every that divides {self.steps}"
             )
         if self.goal_dropout and not (self.worker_goal and self.standardize_inputs):
             raise ConfigError(

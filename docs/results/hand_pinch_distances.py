@@ -35,6 +35,15 @@ OUT = Path("docs/results/hand_pinch_distances.json")
 HELD_STEPS, HELD_EVALUATIONS = 30, 3000
 
 
+def fingertip_distances(offset: np.ndarray) -> np.ndarray:
+    """The five fingertips' distances (m) in a 15-number offset between two goals."""
+    return np.linalg.norm(offset.reshape(5, 3), axis=1)
+
+
+def by_finger(distances: np.ndarray) -> dict[str, float]:
+    return dict(zip(FINGERS, distances.round(5).tolist(), strict=True))
+
+
 class Reach:
     """The hand's kinematics and its held poses, on one HandReach instance."""
 
@@ -92,7 +101,7 @@ class Reach:
     def measure(self, goal: np.ndarray) -> tuple[np.ndarray, float]:
         """The kinematic pose's miss per fingertip, and the held distance."""
         pose = self.kinematic_pose(goal)
-        miss = np.linalg.norm((self.tips(pose) - goal).reshape(5, 3), axis=1)
+        miss = fingertip_distances(self.tips(pose) - goal)
         ctrl = self.model.actuator_ctrlrange
         aim = (pose[self.actuated] - ctrl.mean(axis=1)) / ((ctrl[:, 1] - ctrl[:, 0]) / 2)
         fit = minimize(
@@ -111,19 +120,16 @@ def main() -> None:
     reach = Reach(env)
     rows = []
     for goal, finger in zip(env.goals, env.goal_fingers, strict=True):
-        per_tip = np.linalg.norm((goal - start).reshape(5, 3), axis=1)
         row = {
             "goal": env.goal_name(goal),
             "trains": any(np.array_equal(goal, g) for g in env.train_goals),
             "distance_m": float(np.linalg.norm(goal - start)),
-            "per_fingertip_m": dict(zip(FINGERS, per_tip.round(5).tolist(), strict=True)),
+            "per_fingertip_m": by_finger(fingertip_distances(goal - start)),
             "finger": finger,
         }
         miss, row["held_m"] = reach.measure(goal)
         row["kinematic_floor_m"] = float(np.linalg.norm(miss))
-        row["kinematic_floor_per_fingertip_m"] = dict(
-            zip(FINGERS, miss.round(5).tolist(), strict=True)
-        )
+        row["kinematic_floor_per_fingertip_m"] = by_finger(miss)
         print(
             f"{row['goal']:<16} trains={row['trains']!s:<5} {row['distance_m']:.4f} m, "
             f"floor {row['kinematic_floor_m']:.4f} m, held {row['held_m']:.4f} m",
