@@ -19,7 +19,7 @@ from experiments.engine import (
 )
 from experiments.rundir import prepare_out_dir, write_results
 from experiments.stats import aggregate, cell
-from experiments.trials import KEEP_ASSIGNMENT, grid_row, neural_trial
+from experiments.trials import KEEP_ASSIGNMENT, check_job, grid_row, neural_trial
 
 METRICS = (
     "train_win_rate",
@@ -94,15 +94,18 @@ def run(
 ) -> list[dict]:
     """Every (method, seed) of a config, seeds ``first_seed`` on; a grid config trains the
     tabular hierarchy only. ``keep_assignment``: the held-out adaptation's
-    ``adapt_keep_assignment``."""
+    ``adapt_keep_assignment``. Every trial's config is checked before anything is written."""
+    if is_grid_config(name):
+        methods = ("ihrl",)
+    seed_range = range(first_seed, first_seed + seeds)
+    jobs = [{"config": name, "method": m, "seed": s} for m in methods for s in seed_range]
+    for job in jobs:
+        check_job(job)
     out = prepare_out_dir(Path(out).resolve())  # trials run elsewhere (Ray: another cwd)
     engine = engine or Engine()
     study = new_study(out, engine)
     base, trial = trial_of(name, out, adapt_steps, study, keep_assignment)
-    if trial is grid_row:
-        methods = ("ihrl",)
-    seed_range = range(first_seed, first_seed + seeds)
-    jobs = [{**base, "method": m, "seed": s} for m in methods for s in seed_range]
+    jobs = [{**base, **job} for job in jobs]
     started = time.perf_counter()
     rows = run_trials("sweep", jobs, trial, out, engine)
     extra = {"adapt_keep_assignment": keep_assignment} if trial is neural_trial else None
@@ -145,12 +148,13 @@ def run_search(
     from experiments.config import build_config, config_path
     from experiments.settings import GridConfig, NeuralConfig
 
+    check_job({"config": name, "method": method, "seed": 0})
+    cls = GridConfig if is_grid_config(name) else NeuralConfig
+    space = read_space(space_file, {f.name for f in dataclasses.fields(cls)})
     out = prepare_out_dir(Path(out).resolve())
     engine = engine or Engine()
     study = new_study(out, engine)
     base, trial = trial_of(name, out, 0, study)
-    cls = GridConfig if trial is grid_row else NeuralConfig
-    space = read_space(space_file, {f.name for f in dataclasses.fields(cls)})
     started = time.perf_counter()
     job = {**base, "method": method, "seed": 0}
     best, rows = search("search", job, space, trial, out, engine, algorithm, samples)

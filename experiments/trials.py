@@ -39,19 +39,44 @@ def train_trial(trainer, config, run_dir: Path, job: dict, report=None):
     return training, summary
 
 
+def job_config(job: dict):
+    """The config a trial of ``job`` trains: its file's values with the job's seed (and, for a
+    neural config, method), every value checked as ``ihrl train`` checks it; a config without
+    a ``world`` key is the tabular grid's."""
+    from argparse import Namespace
+
+    from experiments.config import build_config, config_path, load_toml
+    from experiments.settings import GridConfig, NeuralConfig
+
+    path = config_path(job["config"])
+    cls = GridConfig if "world" not in load_toml(path) else NeuralConfig
+    return build_config(cls, path, Namespace(seed=job["seed"], method=job.get("method")))
+
+
+def check_job(job: dict) -> None:
+    """Everything of ``job`` a usage error can name, before any worker starts: its config's
+    keys and values, its maze and goals (no physics loaded)."""
+    from experiments.settings import GridConfig
+    from experiments.worlds import check_maze_goals
+
+    config = job_config(job)
+    if isinstance(config, GridConfig):
+        config.resolve_maze()
+    else:
+        check_maze_goals(config.world_settings())
+
+
 def grid_trial(job: dict, report=None) -> dict:
     """One (config, seed): train (or resume) its run directory, then the generalisation
     protocol for the 4-goal configs; returns the row the tables are made of."""
     import torch
 
     from experiments import generalize_grid, train_grid
-    from experiments.config import build_config, config_path
-    from experiments.settings import GeneralizeConfig, GridConfig
+    from experiments.settings import GeneralizeConfig
 
     torch.set_num_threads(1)
     name, seed = job["config"], job["seed"]
-    config = build_config(GridConfig, config_path(name), None)
-    config.seed = seed
+    config = job_config(job)
     run_dir = trial_dir(job)
     training, summary = train_trial(train_grid, config, run_dir, job, report)
     row = {"config": name, "seed": seed, "train": summary, "run_dir": str(run_dir)}
@@ -67,11 +92,8 @@ def neural_trial(job: dict, report=None) -> dict:
     """One (method, seed) of a neural config: train (or resume) its run directory, then the
     held-out adaptation; returns its row."""
     from experiments import generalize_neural, train_neural
-    from experiments.config import build_config, config_path
-    from experiments.settings import NeuralConfig
 
-    config = build_config(NeuralConfig, config_path(job["config"]), None)
-    config.method, config.seed = job["method"], job["seed"]
+    config = job_config(job)
     run_dir = trial_dir(job, job["method"])
     _, summary = train_trial(train_neural, config, run_dir, job, report)
     if job["adapt_steps"] > 0:

@@ -29,6 +29,11 @@ def files(tmp_path_factory, arena_run):
     (d / "float.toml").write_text("codes = 2.5\n")
     (d / "bool.toml").write_text('record_training = "yes"\n')
     (d / "netarch.toml").write_text('net_arch = ["big"]\n')
+    (d / "neural-range.toml").write_text('world = "point-arena"\nsteps = -5\n')
+    (d / "neural-goal.toml").write_text(
+        'base = "point_maze_plus_4goals"\ntrain_goals = [[0, 0], [1, 3]]\n'
+    )
+    (d / "space.toml").write_text("no_such_key = {uniform = [0, 1]}\n")
     run = d / "run"
     assert main([*[a.format(maze=d / "maze.txt") for a in GRID], "--out", str(run)]) == 0
     for name in ("empty", "random", "truncated"):
@@ -187,6 +192,22 @@ ROWS = [
     ),
     (["sweep"], ["no_such_config"], 2, "unknown config"),
     (["sweep"], ["point_arena_4goals", "--methods", "magic"], 2, "invalid choice"),
+    # a sweep checks every trial's config before it writes or starts a worker
+    (["sweep", "--out", "{d}/sweep"], ["{d}/unknown.toml"], 2, "unknown config key 'no_such_key'"),
+    (["sweep", "--out", "{d}/sweep"], ["{d}/neural-range.toml"], 2, "steps must be >= 1"),
+    (["sweep", "--out", "{d}/sweep"], ["{d}/neural-goal.toml"], 2, "(0, 0) is inside a wall"),
+    (
+        ["sweep", "--out", "{d}/sweep"],
+        ["open_4goals", "--seeds", "2", "--first-seed", "2147483647"],
+        2,
+        "seed must be >= 0 and <= 2147483647, got 2147483648",
+    ),
+    (
+        ["sweep", "--out", "{d}/sweep", "--search", "random", "--space", "{d}/space.toml"],
+        ["open_4goals"],
+        2,
+        "search space key 'no_such_key' is not a config key",
+    ),
     (["reproduce"], ["--mazes", "nowhere"], 2, "unknown maze"),
     (["reproduce"], ["--mazes", "nine_rooms"], 2, "shipped 4- and 8-goal configs"),
     (["mazes"], ["nowhere"], 2, "unknown maze"),
