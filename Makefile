@@ -14,8 +14,9 @@ $(STAMP): pyproject.toml constraints.txt
 	$(PY) -m pip install -q -c constraints.txt -e ".[dev,bench,mujoco,sweep]"
 	touch $(STAMP)
 
+# a second `make run` replaces the first's study in $(OUT) (never a folder that holds no study)
 run: $(STAMP)
-	$(VENV)/bin/ihrl reproduce --out $(OUT)
+	$(VENV)/bin/ihrl reproduce --out $(OUT) --overwrite
 
 test: $(STAMP) lint
 	$(PY) -m pytest -q -n $(TEST_WORKERS) --dist worksteal

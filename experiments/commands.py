@@ -134,6 +134,7 @@ def engine_of(args: argparse.Namespace):
         args.gpus_per_trial,
         args.max_failures,
         args.resume,
+        args.overwrite,
     )
 
 
@@ -296,8 +297,16 @@ def add_engine_args(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--max-failures", type=at_least(0), default=2, help="retries of a failed trial"
     )
-    parser.add_argument(
-        "--resume", action="store_true", help="continue an interrupted study in --out"
+    again = parser.add_mutually_exclusive_group()
+    again.add_argument(
+        "--resume",
+        action="store_true",
+        help="continue the study in --out (an interrupted one: only its unfinished trials)",
+    )
+    again.add_argument(
+        "--overwrite",
+        action="store_true",
+        help="replace the study in --out (a folder that holds no study is never cleared)",
     )
 
 

@@ -17,7 +17,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from experiments.config import ConfigError
-from experiments.rundir import Interrupted, write_json
+from experiments.rundir import LOCK, Interrupted, lock_run, prepare_out_dir, write_json
 
 
 class TrialsFailed(RuntimeError):
@@ -33,7 +33,11 @@ class Engine:
     cpus_per_trial: float = 1.0
     gpus_per_trial: float = 0.0
     max_failures: int = 2
-    resume: bool = False
+    resume: bool = False  # continue the study in --out
+    overwrite: bool = False  # replace the study in --out
+
+
+STUDY = "study.json"  # a study's id, in its --out and in each of its trials' run directories
 
 
 RESUME_HINT = "continue the study with --resume and the same --out"
@@ -154,17 +158,38 @@ def resources(engine: Engine) -> dict:
     return {"cpu": engine.cpus_per_trial, "gpu": engine.gpus_per_trial}
 
 
-def new_study(out: Path, engine: Engine) -> str:
-    """The study's id (kept in ``OUT/study.json``): a resumed study keeps its own."""
+def open_study(out: Path, engine: Engine) -> tuple[Path, str]:
+    """``out`` resolved (Ray's workers run in another directory), created and held (its
+    ``run.lock``, as a run's: a second driver is refused), and the study's id (kept in
+    ``OUT/study.json``). A study already in ``out`` is continued with ``resume`` (keeping its
+    id) or cleared with ``overwrite``, never silently rebuilt; a folder holding anything but a
+    study is never written into."""
     import json
+    import shutil
     import uuid
 
-    path = Path(out) / "study.json"
-    if engine.resume and path.is_file():
-        return json.loads(path.read_text())["study"]
+    out = Path(out).resolve()
+    marker = out / STUDY
+    held = out.is_dir() and any(out.iterdir())
+    if held and not marker.is_file():
+        raise ConfigError(
+            f"--out {str(out)!r} holds files but no ihrl study ({STUDY}); choose another --out"
+        )
+    if held and not (engine.resume or engine.overwrite):
+        raise ConfigError(
+            f"--out {str(out)!r} holds a study; continue it with --resume, replace it with "
+            "--overwrite, or choose another --out"
+        )
+    prepare_out_dir(out)
+    lock_run(out)
+    if engine.resume and marker.is_file():
+        return out, json.loads(marker.read_text())["study"]
+    for entry in out.iterdir():  # only a study's folder, and only with ``overwrite``
+        if entry.name != LOCK:
+            shutil.rmtree(entry) if entry.is_dir() else entry.unlink()
     study = uuid.uuid4().hex
-    write_json(path, {"study": study})
-    return study
+    write_json(marker, {"study": study})
+    return out, study
 
 
 def attempt(run_dir: Path, study: str, start: Callable, resume: Callable):
@@ -172,7 +197,7 @@ def attempt(run_dir: Path, study: str, start: Callable, resume: Callable):
     study left one (a retried trial, a resumed study), otherwise started afresh."""
     import json
 
-    marker = Path(run_dir) / "study.json"
+    marker = Path(run_dir) / STUDY
     ours = marker.is_file() and json.loads(marker.read_text()).get("study") == study
     if ours and (Path(run_dir) / "checkpoint" / "state.json").is_file():
         return resume(run_dir)

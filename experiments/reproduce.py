@@ -10,8 +10,8 @@ from __future__ import annotations
 import time
 from pathlib import Path
 
-from experiments.engine import Engine, new_study, run_trials
-from experiments.rundir import prepare_out_dir, write_results
+from experiments.engine import Engine, open_study, run_trials
+from experiments.rundir import write_results
 from experiments.stats import aggregate, cell
 from experiments.trials import grid_trial
 
@@ -127,9 +127,8 @@ def run(
 ):
     """Every maze's 4-goal (with the generalisation study) and 8-goal config, ``seeds`` each."""
     check_study_mazes(mazes)
-    out = prepare_out_dir(Path(out).resolve())  # trials run elsewhere (Ray: another cwd)
     engine = engine or Engine()
-    study = new_study(out, engine)
+    out, study = open_study(out, engine)
     base = {"out": str(out), "budget": budget, "study": study}
     jobs = [
         {**base, "config": f"{m}_{goals}goals", "seed": s, "generalize": goals == 4}

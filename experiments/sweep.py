@@ -12,12 +12,12 @@ from pathlib import Path
 
 from experiments.engine import (
     Engine,
-    new_study,
+    open_study,
     read_space,
     run_trials,
     search,
 )
-from experiments.rundir import prepare_out_dir, write_results
+from experiments.rundir import write_results
 from experiments.stats import aggregate, cell
 from experiments.trials import KEEP_ASSIGNMENT, check_job, grid_row, neural_trial
 
@@ -101,9 +101,8 @@ def run(
     jobs = [{"config": name, "method": m, "seed": s} for m in methods for s in seed_range]
     for job in jobs:
         check_job(job)
-    out = prepare_out_dir(Path(out).resolve())  # trials run elsewhere (Ray: another cwd)
     engine = engine or Engine()
-    study = new_study(out, engine)
+    out, study = open_study(out, engine)
     base, trial = trial_of(name, out, adapt_steps, study, keep_assignment)
     jobs = [{**base, **job} for job in jobs]
     started = time.perf_counter()
@@ -151,9 +150,8 @@ def run_search(
     check_job({"config": name, "method": method, "seed": 0})
     cls = GridConfig if is_grid_config(name) else NeuralConfig
     space = read_space(space_file, {f.name for f in dataclasses.fields(cls)})
-    out = prepare_out_dir(Path(out).resolve())
     engine = engine or Engine()
-    study = new_study(out, engine)
+    out, study = open_study(out, engine)
     base, trial = trial_of(name, out, 0, study)
     started = time.perf_counter()
     job = {**base, "method": method, "seed": 0}

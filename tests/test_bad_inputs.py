@@ -64,6 +64,8 @@ def files(tmp_path_factory, arena_run):
         (d / name / result).write_text(stored)
     (d / "gen-trained" / "train").mkdir(parents=True)
     (d / "gen-trained" / "train" / "manifest.json").write_text("{}")
+    (d / "a-study").mkdir()
+    (d / "a-study" / "study.json").write_text('{"study": "0"}')
     (d / "own-folder").mkdir()
     (d / "own-folder" / "notes.txt").write_text("mine")
     (d / "plainfile").write_text("x")
@@ -202,6 +204,13 @@ ROWS = [
         2,
         "seed must be >= 0 and <= 2147483647, got 2147483648",
     ),
+    # a study's --out: never a folder of other files, never a study rebuilt silently
+    (["sweep", "open_4goals", "--out"], ["{d}/own-folder"], 2, "holds files but no ihrl study"),
+    (["sweep", "open_4goals", "--out"], ["{d}/run", "--overwrite"], 2, "no ihrl study"),
+    (["sweep", "open_4goals", "--out"], ["{d}/a-study"], 2, "holds a study; continue it with"),
+    (["reproduce", "--out"], ["{d}/own-folder", "--resume"], 2, "no ihrl study"),
+    (["reproduce", "--out"], ["{d}/a-study"], 2, "replace it with --overwrite"),
+    (["reproduce", "--out"], ["{d}/a-study", "--resume", "--overwrite"], 2, "not allowed with"),
     (
         ["sweep", "--out", "{d}/sweep", "--search", "random", "--space", "{d}/space.toml"],
         ["open_4goals"],

@@ -12,7 +12,7 @@ import pytest
 
 ray = pytest.importorskip("ray")
 
-from experiments.engine import Engine, new_study, run_trials  # noqa: E402
+from experiments.engine import STUDY, Engine, open_study, run_trials  # noqa: E402
 from experiments.trials import grid_trial  # noqa: E402
 
 FAST = {"steps": 300, "eval_every": 50, "solved_patience": 0, "n_envs": 8}
@@ -102,7 +102,7 @@ def test_a_killed_trial_is_retried_and_resumes_its_run(tmp_path):
 def test_a_resumed_study_runs_only_the_unfinished_trials(tmp_path):
     out, killed = tmp_path / "study", []
     engine = Engine(max_failures=0)
-    study = new_study(out, engine)
+    _, study = open_study(out, engine)
     watcher = threading.Thread(
         target=kill_first_writer, args=(out / "open_4goals" / "seed1", killed)
     )
@@ -113,7 +113,7 @@ def test_a_resumed_study_runs_only_the_unfinished_trials(tmp_path):
     done = out / "open_4goals" / "seed0" / "metrics.json"
     finished_at = done.stat().st_mtime_ns
     engine.resume = True
-    assert new_study(out, engine) == study
+    assert open_study(out, engine)[1] == study
     rows = run_trials("t", jobs(out, study), grid_trial, out, engine)
     assert done.stat().st_mtime_ns == finished_at  # the finished trial was not run again
     assert [r["seed"] for r in rows] == [0, 1]
@@ -286,3 +286,41 @@ def test_first_seed_adds_the_seeds_a_longer_sweep_would_have_run(tmp_path, refus
     space.write_text("lr = {uniform = [0.1, 0.5]}\n")
     search = [*sweep, "--search", "random", "--space", str(space), "--first-seed", "2"]
     refused(search, "--search trains seed 0 only: drop --first-seed")
+
+
+def test_a_study_in_out_is_continued_or_replaced_never_rebuilt_silently(tmp_path):
+    from experiments.config import ConfigError
+
+    out = tmp_path / "study"
+    _, study = open_study(out, Engine())
+    (out / "open_4goals").mkdir()
+    (out / "open_4goals" / "metrics.json").write_text("{}")
+    with pytest.raises(ConfigError, match="holds a study; continue it with --resume"):
+        open_study(out, Engine())
+    assert open_study(out, Engine(resume=True))[1] == study
+    assert (out / "open_4goals" / "metrics.json").is_file()  # resuming keeps the trials
+    _, replaced = open_study(out, Engine(overwrite=True))
+    assert replaced != study and sorted(p.name for p in out.iterdir()) == ["run.lock", STUDY]
+    assert (out / "run.lock").read_text() == f"{os.getpid()}\n"  # held: a second driver fails
+    mine = tmp_path / "mine"
+    mine.mkdir()
+    (mine / "notes.txt").write_text("mine")
+    for engine in (Engine(), Engine(resume=True), Engine(overwrite=True)):
+        with pytest.raises(ConfigError, match="holds files but no ihrl study"):
+            open_study(mine, engine)
+    assert [p.name for p in mine.iterdir()] == ["notes.txt"]
+
+
+def test_a_second_driver_of_a_study_is_refused_naming_the_holder(tmp_path):
+    import subprocess
+    import sys
+
+    out = tmp_path / "study"
+    open_study(out, Engine())  # this process holds it
+    code = (
+        "from experiments.engine import Engine, open_study; "
+        f"open_study({str(out)!r}, Engine(resume=True))"
+    )
+    done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
+    assert done.returncode != 0
+    assert f"is in use by pid {os.getpid()}" in done.stderr
