@@ -158,12 +158,13 @@ def resources(engine: Engine) -> dict:
     return {"cpu": engine.cpus_per_trial, "gpu": engine.gpus_per_trial}
 
 
-def open_study(out: Path, engine: Engine) -> tuple[Path, str]:
+def open_study(out: Path, engine: Engine, plan: list[dict]) -> tuple[Path, str]:
     """``out`` resolved (Ray's workers run in another directory), created and held (its
-    ``run.lock``, as a run's: a second driver is refused), and the study's id (kept in
-    ``OUT/study.json``). A study already in ``out`` is continued with ``resume`` (keeping its
-    id) or cleared with ``overwrite``, never silently rebuilt; a folder holding anything but a
-    study is never written into."""
+    ``run.lock``, as a run's: a second driver is refused), and the study's id, kept in
+    ``OUT/study.json`` with its ``plan`` (the jobs it runs, without ``out`` and ``study``). A
+    study already in ``out`` is continued with ``resume`` (keeping its id; only with the plan
+    it was started with) or cleared with ``overwrite``, never silently rebuilt; a folder
+    holding anything but a study is never written into."""
     import json
     import shutil
     import uuid
@@ -180,15 +181,24 @@ def open_study(out: Path, engine: Engine) -> tuple[Path, str]:
             f"--out {str(out)!r} holds a study; continue it with --resume, replace it with "
             "--overwrite, or choose another --out"
         )
+    plan = json.loads(json.dumps(plan))  # as stored: lists for tuples
+    if held and engine.resume:
+        stored = json.loads(marker.read_text())
+        if stored.get("plan", plan) != plan:  # a study from before plans were kept: as given
+            raise ConfigError(
+                f"--out {str(out)!r} holds a study of other trials or options; resume it with "
+                "the ones that started it, or choose another --out (more seeds in another "
+                "--out: ihrl compare merges the summaries)"
+            )
     prepare_out_dir(out)
     lock_run(out)
-    if engine.resume and marker.is_file():
-        return out, json.loads(marker.read_text())["study"]
+    if held and engine.resume:
+        return out, stored["study"]
     for entry in out.iterdir():  # only a study's folder, and only with ``overwrite``
         if entry.name != LOCK:
             shutil.rmtree(entry) if entry.is_dir() else entry.unlink()
     study = uuid.uuid4().hex
-    write_json(marker, {"study": study})
+    write_json(marker, {"study": study, "plan": plan})
     return out, study
 
 

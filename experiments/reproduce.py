@@ -127,15 +127,15 @@ def run(
 ):
     """Every maze's 4-goal (with the generalisation study) and 8-goal config, ``seeds`` each."""
     check_study_mazes(mazes)
-    engine = engine or Engine()
-    out, study = open_study(out, engine)
-    base = {"out": str(out), "budget": budget, "study": study}
     jobs = [
-        {**base, "config": f"{m}_{goals}goals", "seed": s, "generalize": goals == 4}
+        {"config": f"{m}_{goals}goals", "seed": s, "generalize": goals == 4, "budget": budget}
         for goals in (4, 8)
         for m in mazes
         for s in range(seeds)
     ]
+    engine = engine or Engine()
+    out, study = open_study(out, engine, jobs)
+    jobs = [{**job, "out": str(out), "study": study} for job in jobs]
     started = time.perf_counter()
     # the engine starts trials in the order given: the longest first (the larger maze, and
     # its 4-goal config, which also runs the generalisation protocol), so the study ends on

@@ -71,10 +71,11 @@ def is_grid_config(name: str) -> bool:
 
 
 def trial_of(
-    name: str, out: Path, adapt_steps: int, study: str, keep_assignment: bool = KEEP_ASSIGNMENT
+    name: str, adapt_steps: int, keep_assignment: bool = KEEP_ASSIGNMENT
 ) -> tuple[dict, object]:
-    """The base job and the trial function of a config's world."""
-    base = {"config": name, "out": str(out), "study": study}
+    """The base job (without the study's ``out`` and id) and the trial function of a config's
+    world."""
+    base = {"config": name}
     if is_grid_config(name):
         return {**base, "generalize": False, "budget": 1}, grid_row
     adapt = {"adapt_steps": adapt_steps, "adapt_keep_assignment": keep_assignment}
@@ -95,16 +96,16 @@ def run(
     """Every (method, seed) of a config, seeds ``first_seed`` on; a grid config trains the
     tabular hierarchy only. ``keep_assignment``: the held-out adaptation's
     ``adapt_keep_assignment``. Every trial's config is checked before anything is written."""
-    if is_grid_config(name):
+    base, trial = trial_of(name, adapt_steps, keep_assignment)
+    if trial is grid_row:
         methods = ("ihrl",)
     seed_range = range(first_seed, first_seed + seeds)
-    jobs = [{"config": name, "method": m, "seed": s} for m in methods for s in seed_range]
+    jobs = [{**base, "method": m, "seed": s} for m in methods for s in seed_range]
     for job in jobs:
         check_job(job)
     engine = engine or Engine()
-    out, study = open_study(out, engine)
-    base, trial = trial_of(name, out, adapt_steps, study, keep_assignment)
-    jobs = [{**base, **job} for job in jobs]
+    out, study = open_study(out, engine, jobs)
+    jobs = [{**job, "out": str(out), "study": study} for job in jobs]
     started = time.perf_counter()
     rows = run_trials("sweep", jobs, trial, out, engine)
     extra = {"adapt_keep_assignment": keep_assignment} if trial is neural_trial else None
@@ -147,14 +148,16 @@ def run_search(
     from experiments.config import build_config, config_path
     from experiments.settings import GridConfig, NeuralConfig
 
-    check_job({"config": name, "method": method, "seed": 0})
-    cls = GridConfig if is_grid_config(name) else NeuralConfig
+    base, trial = trial_of(name, 0)
+    job = {**base, "method": method, "seed": 0}
+    check_job(job)
+    cls = GridConfig if trial is grid_row else NeuralConfig
     space = read_space(space_file, {f.name for f in dataclasses.fields(cls)})
     engine = engine or Engine()
-    out, study = open_study(out, engine)
-    base, trial = trial_of(name, out, 0, study)
+    searched = {"space": Path(space_file).read_text(), "algorithm": algorithm, "samples": samples}
+    out, study = open_study(out, engine, [{**job, "search": searched}])
+    job = {**job, "out": str(out), "study": study}
     started = time.perf_counter()
-    job = {**base, "method": method, "seed": 0}
     best, rows = search("search", job, space, trial, out, engine, algorithm, samples)
     config = dataclasses.asdict(build_config(cls, config_path(name), None))
     write_toml(out / "best.toml", {**config, **best})

@@ -23,6 +23,9 @@ def jobs(out: Path, study: str, seeds=(0, 1)) -> list[dict]:
     return [{**base, "config": "open_4goals", "seed": s, "overrides": FAST} for s in seeds]
 
 
+PLAN = [{"config": "open_4goals", "seed": 0}, {"config": "open_4goals", "seed": 1}]
+
+
 def without_clock(rows: list[dict]) -> list[dict]:
     """Sweep rows' summaries without their wall clocks, the one thing a re-run changes."""
     return [{k: v for k, v in r["summary"].items() if k != "wall_clock_s"} for r in rows]
@@ -102,7 +105,7 @@ def test_a_killed_trial_is_retried_and_resumes_its_run(tmp_path):
 def test_a_resumed_study_runs_only_the_unfinished_trials(tmp_path):
     out, killed = tmp_path / "study", []
     engine = Engine(max_failures=0)
-    _, study = open_study(out, engine)
+    _, study = open_study(out, engine, PLAN)
     watcher = threading.Thread(
         target=kill_first_writer, args=(out / "open_4goals" / "seed1", killed)
     )
@@ -113,7 +116,7 @@ def test_a_resumed_study_runs_only_the_unfinished_trials(tmp_path):
     done = out / "open_4goals" / "seed0" / "metrics.json"
     finished_at = done.stat().st_mtime_ns
     engine.resume = True
-    assert open_study(out, engine)[1] == study
+    assert open_study(out, engine, PLAN)[1] == study
     rows = run_trials("t", jobs(out, study), grid_trial, out, engine)
     assert done.stat().st_mtime_ns == finished_at  # the finished trial was not run again
     assert [r["seed"] for r in rows] == [0, 1]
@@ -292,14 +295,17 @@ def test_a_study_in_out_is_continued_or_replaced_never_rebuilt_silently(tmp_path
     from experiments.config import ConfigError
 
     out = tmp_path / "study"
-    _, study = open_study(out, Engine())
+    _, study = open_study(out, Engine(), PLAN)
     (out / "open_4goals").mkdir()
     (out / "open_4goals" / "metrics.json").write_text("{}")
     with pytest.raises(ConfigError, match="holds a study; continue it with --resume"):
-        open_study(out, Engine())
-    assert open_study(out, Engine(resume=True))[1] == study
+        open_study(out, Engine(), PLAN)
+    for other in (PLAN[:1], [*PLAN, {"config": "open_4goals", "seed": 2}]):
+        with pytest.raises(ConfigError, match="holds a study of other trials or options"):
+            open_study(out, Engine(resume=True), other)  # Ray would restore the old trials
+    assert open_study(out, Engine(resume=True), PLAN)[1] == study
     assert (out / "open_4goals" / "metrics.json").is_file()  # resuming keeps the trials
-    _, replaced = open_study(out, Engine(overwrite=True))
+    _, replaced = open_study(out, Engine(overwrite=True), PLAN[:1])
     assert replaced != study and sorted(p.name for p in out.iterdir()) == ["run.lock", STUDY]
     assert (out / "run.lock").read_text() == f"{os.getpid()}\n"  # held: a second driver fails
     mine = tmp_path / "mine"
@@ -307,7 +313,7 @@ def test_a_study_in_out_is_continued_or_replaced_never_rebuilt_silently(tmp_path
     (mine / "notes.txt").write_text("mine")
     for engine in (Engine(), Engine(resume=True), Engine(overwrite=True)):
         with pytest.raises(ConfigError, match="holds files but no ihrl study"):
-            open_study(mine, engine)
+            open_study(mine, engine, PLAN)
     assert [p.name for p in mine.iterdir()] == ["notes.txt"]
 
 
@@ -316,10 +322,10 @@ def test_a_second_driver_of_a_study_is_refused_naming_the_holder(tmp_path):
     import sys
 
     out = tmp_path / "study"
-    open_study(out, Engine())  # this process holds it
+    open_study(out, Engine(), PLAN)  # this process holds it
     code = (
         "from experiments.engine import Engine, open_study; "
-        f"open_study({str(out)!r}, Engine(resume=True))"
+        f"open_study({str(out)!r}, Engine(resume=True), {PLAN!r})"
     )
     done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
     assert done.returncode != 0
