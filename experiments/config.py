@@ -127,8 +127,19 @@ def build_config(
             raise ConfigError(f"config {str(path)!r} sets {key} = {values[key]!r}, not {value!r}")
         values[key] = value
     if args is not None:
-        values.update({k: v for k, v in vars(args).items() if k in names and v is not None})
+        given = {k: v for k, v in vars(args).items() if k in names and v is not None}
+        values = {**values_of_base(values, given), **given}
     return from_dict(cls, values)
+
+
+def values_of_base(base: dict[str, Any], over: dict[str, Any]) -> dict[str, Any]:
+    """``base``'s values that ``over`` (a file based on it, or the command line) inherits: a
+    base's training goals are cells of its own maze, so another ``maze`` without goals of its
+    own takes its G cells, not the base's goals (``--maze FILE`` on the U-maze default config
+    used to train on the U maze's cells, or stop on one that is FILE's start)."""
+    if "maze" in over and over["maze"] != base.get("maze") and "train_goals" not in over:
+        return {k: v for k, v in base.items() if k != "train_goals"}
+    return base
 
 
 CONFIG_DIR = Path(__file__).with_name("configs")
@@ -152,7 +163,7 @@ def load_toml(path: str | Path) -> dict[str, Any]:
             raise ConfigError(f"cannot read config {str(path)!r}: {exc.strerror}") from None
         except tomllib.TOMLDecodeError as exc:
             raise ConfigError(f"config {str(path)!r} is not valid TOML: {exc}") from None
-        values = {**data, **values}  # the including file's keys win
+        values = {**values_of_base(data, values), **values}  # the including file's keys win
         base = data.get("base")
         if base is None:
             break

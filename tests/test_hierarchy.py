@@ -210,6 +210,36 @@ def test_a_config_based_on_another_says_only_what_it_changes(tmp_path):
     assert "base" not in load_toml(again)
 
 
+def test_a_config_s_training_goals_stay_with_its_maze(tmp_path):
+    """The U-maze default config names four of its cells as goals; another maze, from the
+    command line or a variant, takes its own G cells unless it names goals too."""
+    from argparse import Namespace
+
+    from experiments.config import build_config, config_path
+    from experiments.settings import NeuralConfig
+
+    u_maze = config_path("point_maze_4goals")
+    default = build_config(NeuralConfig, u_maze, None).train_goals
+    assert default == [[1, 3], [2, 3], [3, 3], [3, 1]]
+    other = tmp_path / "mine.txt"
+    other.write_text("#######\n#G...G#\n#..S..#\n#G...G#\n#######\n")
+
+    def goals(path, **flags):
+        return build_config(NeuralConfig, path, Namespace(**flags)).train_goals
+
+    assert goals(u_maze, maze=str(other)) == []  # the world then takes mine.txt's G cells
+    assert goals(u_maze, maze=str(other), train_goals=[[1, 1]]) == [[1, 1]]
+    assert goals(u_maze, maze="u_maze") == default  # the same maze keeps them
+    assert goals(u_maze, codes=2) == default
+    variant = tmp_path / "variant.toml"
+    variant.write_text(f'base = "point_maze_4goals"\nmaze = "{other}"\n')
+    assert goals(variant) == []
+    variant.write_text(f'base = "point_maze_4goals"\nmaze = "{other}"\ntrain_goals = [[3, 5]]\n')
+    assert goals(variant) == [[3, 5]]
+    variant.write_text('base = "point_maze_4goals"\nmaze = "u_maze"\ncodes = 2\n')
+    assert goals(variant) == default
+
+
 def shipped_configs() -> list:
     """The shipped configs and the study variants whose summaries are committed under
     docs/results/ (their commands must keep running as the code changes)."""
