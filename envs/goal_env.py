@@ -70,9 +70,20 @@ class MultiGoalEnv(gym.Env, Generic[GoalT]):
         return [g for g in self.goals if self._key(g) not in train]
 
     def set_train_goals(self, goals: list[Any]) -> None:
+        """Each goal checked by the world, and listed once (a repeat would draw it more often
+        and give it a second code, unasked)."""
+        from envs.maze import MazeError
+
         checked = [self.check_goal(g) for g in goals]
         if not checked:
-            raise ValueError("the training goal list is empty; give at least one goal")
+            raise MazeError("the training goal list is empty; give at least one goal")
+        seen = set()
+        for goal in checked:
+            key = tuple(np.asarray(goal, dtype=float).ravel())
+            if key in seen:
+                shown = goal if isinstance(goal, tuple) else np.asarray(goal).tolist()
+                raise MazeError(f"training goal {shown} is listed twice; give each goal once")
+            seen.add(key)
         self.train_goals = checked
 
     def set_goal(self, goal: Any) -> None:

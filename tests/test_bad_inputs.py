@@ -145,6 +145,7 @@ ROWS = [
     (ARENA, ["--learning-rate", "nan"], 2, "learning_rate"),
     (ARENA, ["--algo", "dqn"], 2, "does not fit"),
     (ARENA, ["--algo", "ppo"], 2, "--algo: invalid choice"),
+    (ARENA, ["--train-goals", "0.1,0.1", "0.1,0.1"], 2, "goal [0.1, 0.1] is listed twice"),
     (ARENA, ["--batch-size", "0"], 2, "batch_size must be >= 1"),
     (ARENA, ["--action-penalty", "-1"], 2, "action_penalty must be >= 0"),
     (ARENA, ["--config", "{d}/netarch.toml"], 2, "net_arch"),
