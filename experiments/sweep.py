@@ -101,8 +101,8 @@ def run(
         methods = ("ihrl",)
     seed_range = range(first_seed, first_seed + seeds)
     jobs = [{**base, "method": m, "seed": s} for m in methods for s in seed_range]
-    for job in jobs:
-        check_job(job)
+    for i, job in enumerate(jobs):
+        check_job(job, build_world=i == 0)  # one world: the seeds and methods share it
     engine = engine or Engine()
     out, study = open_study(out, engine, jobs)
     jobs = [{**job, "out": str(out), "study": study} for job in jobs]
@@ -150,7 +150,7 @@ def run_search(
 
     base, trial = trial_of(name, 0)
     job = {**base, "method": method, "seed": 0}
-    check_job(job)
+    check_job(job, build_world=True)
     cls = GridConfig if trial is grid_row else NeuralConfig
     space = read_space(space_file, {f.name for f in dataclasses.fields(cls)})
     engine = engine or Engine()

@@ -53,17 +53,28 @@ def job_config(job: dict):
     return build_config(cls, path, Namespace(seed=job["seed"], method=job.get("method")))
 
 
-def check_job(job: dict) -> None:
+def check_job(job: dict, build_world: bool = False) -> None:
     """Everything of ``job`` a usage error can name, before any worker starts: its config's
-    keys and values, its maze and goals (no physics loaded)."""
+    keys and values, its maze and goals; with ``build_world`` (once a study: it loads the
+    physics) a neural job's world is built too, which checks goals off a maze (the arena's,
+    the hand's) and that the algorithm fits its actions."""
     from experiments.settings import GridConfig
     from experiments.worlds import check_maze_goals
 
     config = job_config(job)
     if isinstance(config, GridConfig):
         config.resolve_maze()
-    else:
-        check_maze_goals(config.world_settings())
+        return
+    check_maze_goals(config.world_settings())
+    if build_world:
+        from experiments.train_neural import algo_name
+        from experiments.worlds import make_world
+
+        world = make_world(config.world_settings())
+        try:
+            algo_name(config, world)
+        finally:
+            world.close()
 
 
 def grid_trial(job: dict, report=None) -> dict:

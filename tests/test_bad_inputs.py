@@ -33,6 +33,8 @@ def files(tmp_path_factory, arena_run):
     (d / "neural-goal.toml").write_text(
         'base = "point_maze_plus_4goals"\ntrain_goals = [[0, 0], [1, 3]]\n'
     )
+    (d / "arena-goal.toml").write_text('world = "point-arena"\ntrain_goals = [[5.0, 5.0]]\n')
+    (d / "maze-dqn.toml").write_text('base = "point_maze_plus_4goals"\nalgo = "dqn"\n')
     (d / "space.toml").write_text("no_such_key = {uniform = [0, 1]}\n")
     run = d / "run"
     assert main([*[a.format(maze=d / "maze.txt") for a in GRID], "--out", str(run)]) == 0
@@ -199,6 +201,8 @@ ROWS = [
     (["sweep", "--out", "{d}/sweep"], ["{d}/unknown.toml"], 2, "unknown config key 'no_such_key'"),
     (["sweep", "--out", "{d}/sweep"], ["{d}/neural-range.toml"], 2, "steps must be >= 1"),
     (["sweep", "--out", "{d}/sweep"], ["{d}/neural-goal.toml"], 2, "(0, 0) is inside a wall"),
+    (["sweep", "--out", "{d}/sweep"], ["{d}/arena-goal.toml"], 2, "outside the arena"),
+    (["sweep", "--out", "{d}/sweep"], ["{d}/maze-dqn.toml"], 2, "'dqn' does not fit"),
     (
         ["sweep", "--out", "{d}/sweep"],
         ["open_4goals", "--seeds", "2", "--first-seed", "2147483647"],
