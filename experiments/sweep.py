@@ -19,7 +19,7 @@ from experiments.engine import (
 )
 from experiments.rundir import write_results
 from experiments.stats import aggregate, cell
-from experiments.trials import KEEP_ASSIGNMENT, check_job, grid_row, neural_trial
+from experiments.trials import KEEP_ASSIGNMENT, check_job, grid_row, is_grid_config, neural_trial
 
 METRICS = (
     "train_win_rate",
@@ -61,13 +61,6 @@ def markdown(name: str, rows: list[dict], adapt_steps: int) -> str:
             if method != BASELINE:
                 lines.append(ratio_line(method, sel, BASELINE, by_method[BASELINE]))
     return "\n".join(lines) + "\n"
-
-
-def is_grid_config(name: str) -> bool:
-    """A shipped config or TOML file without a ``world`` key is a tabular grid config."""
-    from experiments.config import config_path, load_toml
-
-    return "world" not in load_toml(config_path(name))
 
 
 def trial_of(

@@ -39,18 +39,24 @@ def train_trial(trainer, config, run_dir: Path, job: dict, report=None):
     return training, summary
 
 
+def is_grid_config(name: str) -> bool:
+    """A shipped config or TOML file without a ``world`` key is a tabular grid config."""
+    from experiments.config import config_path, load_toml
+
+    return "world" not in load_toml(config_path(name))
+
+
 def job_config(job: dict):
     """The config a trial of ``job`` trains: its file's values with the job's seed (and, for a
-    neural config, method), every value checked as ``ihrl train`` checks it; a config without
-    a ``world`` key is the tabular grid's."""
+    neural config, method), every value checked as ``ihrl train`` checks it."""
     from argparse import Namespace
 
-    from experiments.config import build_config, config_path, load_toml
+    from experiments.config import build_config, config_path
     from experiments.settings import GridConfig, NeuralConfig
 
-    path = config_path(job["config"])
-    cls = GridConfig if "world" not in load_toml(path) else NeuralConfig
-    return build_config(cls, path, Namespace(seed=job["seed"], method=job.get("method")))
+    cls = GridConfig if is_grid_config(job["config"]) else NeuralConfig
+    given = Namespace(seed=job["seed"], method=job.get("method"))
+    return build_config(cls, config_path(job["config"]), given)
 
 
 def check_job(job: dict, build_world: bool = False) -> None:
