@@ -226,8 +226,8 @@ def test_a_neural_sweep_adapts_every_trial_with_the_protocol_it_was_given(
 
     monkeypatch.setattr(trials, "train_trial", lambda *args: (None, {}))
     monkeypatch.setattr(generalize_neural, "run", adapted)
-    base, trial = sweep.trial_of("point_arena_4goals", tmp_path, 100, "study", keep)
-    row = trial({**base, "method": "ihrl", "seed": 0})
+    base, trial = sweep.trial_of("point_arena_4goals", 100, keep)
+    row = trial({**base, "out": str(tmp_path), "study": "study", "method": "ihrl", "seed": 0})
     assert seen == [(100, keep)]
     assert row["summary"] == {"heldout_zero_shot": 0.25, "heldout_after_adapt": 0.75}
 
