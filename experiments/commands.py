@@ -397,7 +397,8 @@ def add_study_commands(sub: argparse._SubParsersAction) -> None:
         type=at_least(0),
         default=0,
         help="seeds run from here (--first-seed 5 --seeds 5: seeds 5-9), to add seeds to a "
-        "finished study or to split one over machines; ihrl compare merges the summaries",
+        "finished study (in another --out) or to split one over machines; ihrl compare "
+        "merges the summaries",
     )
     sw.add_argument(
         "--methods",

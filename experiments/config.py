@@ -150,7 +150,7 @@ def load_toml(path: str | Path) -> dict[str, Any]:
     file (relative to this one), itself possibly based on another. A variant then says only
     what it changes (``base = "point_maze_plus_4goals"`` and ``worker_goal = false``)."""
     chain: list[Path] = []
-    values: dict[str, Any] = {}
+    files: list[dict[str, Any]] = []  # this file first, then its base, ...
     path = Path(path)
     while True:
         if path.resolve() in chain:
@@ -163,13 +163,16 @@ def load_toml(path: str | Path) -> dict[str, Any]:
             raise ConfigError(f"cannot read config {str(path)!r}: {exc.strerror}") from None
         except tomllib.TOMLDecodeError as exc:
             raise ConfigError(f"config {str(path)!r} is not valid TOML: {exc}") from None
-        values = {**values_of_base(data, values), **values}  # the including file's keys win
+        files.append(data)
         base = data.get("base")
         if base is None:
             break
         if not isinstance(base, str):
             raise ConfigError(f"config {str(path)!r}: base must be a config name or file")
         path = base_path(base, path)
+    values: dict[str, Any] = {}
+    for data in reversed(files):  # each file over what its base resolved to
+        values = {**values_of_base(values, data), **data}
     values.pop("base", None)
     return values
 

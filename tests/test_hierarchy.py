@@ -238,6 +238,12 @@ def test_a_config_s_training_goals_stay_with_its_maze(tmp_path):
     assert goals(variant) == [[3, 5]]
     variant.write_text('base = "point_maze_4goals"\nmaze = "u_maze"\ncodes = 2\n')
     assert goals(variant) == default
+    middle = tmp_path / "middle.toml"  # a base that changes only the goals keeps its own
+    middle.write_text('base = "point_maze_4goals"\ntrain_goals = [[3, 3]]\n')
+    variant.write_text(f'base = "{middle}"\nmaze = "u_maze"\n')
+    assert goals(variant) == [[3, 3]]
+    variant.write_text(f'base = "{middle}"\nmaze = "{other}"\n')
+    assert goals(variant) == []
 
 
 def shipped_configs() -> list:
