@@ -79,7 +79,7 @@ class MultiGoalEnv(gym.Env, Generic[GoalT]):
             raise MazeError("the training goal list is empty; give at least one goal")
         seen = set()
         for goal in checked:
-            key = tuple(np.asarray(goal, dtype=float).ravel())
+            key = self._key(goal)  # the interface's goal identity, as the held-out list's
             if key in seen:
                 shown = goal if isinstance(goal, tuple) else np.asarray(goal).tolist()
                 raise MazeError(f"training goal {shown} is listed twice; give each goal once")
